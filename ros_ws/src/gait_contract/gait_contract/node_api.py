@@ -1,0 +1,70 @@
+"""The small runtime interface every ROS-free gait node is written against.
+
+A node class takes a ``NodeContext`` in its constructor and creates its publishers,
+subscriptions and timers there. Two runtimes implement the context: ``gait_sim.runtime``
+(one process, simulated clock, deterministic) and ``gait_ros.adapter`` (rclpy). Nodes publish
+and receive records of ``gait_contract.records``; the runtime converts them to real ROS 2
+messages. Nodes never exit on bad input: they log, count it and keep going.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Mapping
+from typing import Any, ClassVar, Protocol
+
+from gait_contract.topics import Topic
+
+__all__ = ['GaitNode', 'NodeContext', 'Publisher']
+
+
+class Publisher(Protocol):
+    """Publishes records on one topic."""
+
+    def publish(self, record: Any) -> None:
+        """Send one record (its type must match the topic's message type)."""
+
+
+class NodeContext(Protocol):
+    """What a node may use of its runtime."""
+
+    @property
+    def name(self) -> str:
+        """The node's name."""
+
+    def create_publisher(self, topic: Topic) -> Publisher:
+        """A publisher on ``topic`` with the topic's QoS."""
+
+    def create_subscription(self, topic: Topic, callback: Callable[[Any], None]) -> None:
+        """Call ``callback(record)`` for every message on ``topic`` (topic's QoS)."""
+
+    def create_raw_subscription(
+        self, topic: Topic, callback: Callable[[bytes, int], None]
+    ) -> None:
+        """Call ``callback(cdr_bytes, receive_time_ns)`` with the serialized message."""
+
+    def create_timer(self, period_s: float, callback: Callable[[], None]) -> None:
+        """Call ``callback()`` every ``period_s`` seconds of the runtime clock."""
+
+    def now_s(self) -> float:
+        """Current time of the runtime clock (s)."""
+
+    def parameter(self, name: str) -> Any:
+        """Value of a declared parameter (declared from the node's ``PARAMETERS``)."""
+
+    def log(self, level: str, message: str) -> None:
+        """Log ``message`` at ``level`` (``'debug'``, ``'info'``, ``'warn'``, ``'error'``)."""
+
+
+class GaitNode(Protocol):
+    """A ROS-free node class."""
+
+    NAME: ClassVar[str]
+    """Default node name (also the YAML section and the ``ros2 run`` executable's node)."""
+    PARAMETERS: ClassVar[Mapping[str, Any]]
+    """Declared parameters with their defaults (flat, dotted names as ROS flattens YAML)."""
+
+    def __init__(self, ctx: NodeContext) -> None:
+        """Create publishers, subscriptions and timers on ``ctx``."""
+
+    def close(self) -> None:
+        """Release resources (flush files); idempotent."""

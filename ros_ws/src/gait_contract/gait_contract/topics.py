@@ -1,0 +1,118 @@
+"""Topic names, message types and QoS of the node graph (DESIGN section 8): the one place.
+
+Every node, the recorder, the launch file, the Foxglove layout and the tests take names from
+here. ``Topic.record`` names the ROS-free record class (``gait_contract.records``) a node
+publishes on that topic; the runtimes convert records to real ROS 2 messages at the edge.
+"""
+
+from __future__ import annotations
+
+from typing import NamedTuple
+
+__all__ = [
+    'ALL_TOPICS',
+    'DIAGNOSTICS',
+    'DIAGNOSTIC_ARRAY',
+    'FLOAT64_MULTI_ARRAY',
+    'JOINT_STATE',
+    'LATCHED',
+    'MARKER_ARRAY',
+    'MOCAP_MARKERS',
+    'MOCAP_SEGMENT_ANGLES',
+    'MPC_DIAGNOSTICS',
+    'MPC_PREDICTION',
+    'MPC_TORQUE_COMMAND',
+    'PLANT_MARKERS',
+    'PLANT_SEGMENT_ANGLES',
+    'QosProfile',
+    'REFERENCE_SEGMENT_ANGLES',
+    'RELIABLE',
+    'STEP_PLAN',
+    'Topic',
+    'topic_by_name',
+]
+
+JOINT_STATE = 'sensor_msgs/msg/JointState'
+FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
+MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
+DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+
+
+class QosProfile(NamedTuple):
+    """The QoS a topic is offered with (mapped 1:1 onto rclpy's ``QoSProfile``)."""
+
+    depth: int = 10
+    """History depth (KEEP_LAST)."""
+    reliable: bool = True
+    """RELIABLE if true, else BEST_EFFORT."""
+    transient_local: bool = False
+    """TRANSIENT_LOCAL durability (latched: late joiners get the history), else VOLATILE."""
+
+
+RELIABLE = QosProfile()
+LATCHED = QosProfile(depth=100, transient_local=True)
+"""The step plan: every step's plan stays available to late-joining subscribers."""
+
+
+class Topic(NamedTuple):
+    """One topic of the contract."""
+
+    name: str
+    msg_type: str
+    """ROS 2 type name, e.g. ``sensor_msgs/msg/JointState``."""
+    qos: QosProfile
+    publisher: str
+    """Name of the node that publishes it."""
+    description: str
+
+
+MOCAP_SEGMENT_ANGLES = Topic(
+    '/mocap/segment_angles', JOINT_STATE, RELIABLE, 'mocap_playback',
+    'Five segment angles (rad) and rates (rad/s) from motion capture, capture rate.')
+STEP_PLAN = Topic(
+    '/gait/step_plan', FLOAT64_MULTI_ARRAY, LATCHED, 'mocap_playback',
+    'One message per step, layout gait_contract.layouts.STEP_PLAN, transient-local.')
+REFERENCE_SEGMENT_ANGLES = Topic(
+    '/reference/segment_angles', JOINT_STATE, RELIABLE, 'reference',
+    'Analytic ballistic trajectory, position (rad) and velocity (rad/s), control rate.')
+MPC_TORQUE_COMMAND = Topic(
+    '/mpc/torque_command', FLOAT64_MULTI_ARRAY, RELIABLE, 'mpc',
+    'Six joint torques (N·m), order gait_contract.joints.TORQUES, forward-command style.')
+MPC_PREDICTION = Topic(
+    '/mpc/prediction', FLOAT64_MULTI_ARRAY, RELIABLE, 'mpc',
+    'Predicted segment angles over the horizon, 2-D layout gait_contract.layouts.PREDICTION.')
+MPC_DIAGNOSTICS = Topic(
+    '/mpc/diagnostics', FLOAT64_MULTI_ARRAY, RELIABLE, 'mpc',
+    'One row per solve, layout gait_contract.layouts.MPC_DIAGNOSTICS.')
+DIAGNOSTICS = Topic(
+    '/diagnostics', DIAGNOSTIC_ARRAY, RELIABLE, 'mpc',
+    'Standard ROS diagnostics of the MPC (solve time, iterations, status, cost, horizon).')
+PLANT_SEGMENT_ANGLES = Topic(
+    '/plant/segment_angles', JOINT_STATE, RELIABLE, 'plant',
+    'Plant state: angles (rad), rates (rad/s), effort = applied generalised torques (N·m).')
+PLANT_MARKERS = Topic(
+    '/plant/markers', MARKER_ARRAY, RELIABLE, 'plant',
+    'Stick figure of the model, world frame REP-103 (x forward, y left, z up), m.')
+MOCAP_MARKERS = Topic(
+    '/mocap/markers', MARKER_ARRAY, RELIABLE, 'mocap_playback',
+    'Stick figure of the capture, world frame REP-103, m.')
+
+ALL_TOPICS: tuple[Topic, ...] = (
+    MOCAP_SEGMENT_ANGLES,
+    STEP_PLAN,
+    REFERENCE_SEGMENT_ANGLES,
+    MPC_TORQUE_COMMAND,
+    MPC_PREDICTION,
+    MPC_DIAGNOSTICS,
+    DIAGNOSTICS,
+    PLANT_SEGMENT_ANGLES,
+    PLANT_MARKERS,
+    MOCAP_MARKERS,
+)
+
+_BY_NAME = {t.name: t for t in ALL_TOPICS}
+
+
+def topic_by_name(name: str) -> Topic:
+    """The contract topic called ``name``; ``KeyError`` if it is not one."""
+    return _BY_NAME[name]

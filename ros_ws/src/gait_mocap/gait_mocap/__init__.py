@@ -1,0 +1,1 @@
+"""Motion capture: BVH/C3D readers, sagittal angles, gait events, step plans, playback node."""

@@ -1,0 +1,1 @@
+"""Planar 5-link biped: anthropometry and symbolic Lagrangian dynamics (CasADi)."""

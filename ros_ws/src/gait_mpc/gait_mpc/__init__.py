@@ -1,0 +1,1 @@
+"""End-point nonlinear MPC (CasADi) standing in for the central nervous system, and its node."""

@@ -1,0 +1,1 @@
+"""Analytic ballistic step reference (linearised BVP in normal coordinates) and its node."""
