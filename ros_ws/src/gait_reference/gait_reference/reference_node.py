@@ -1,0 +1,124 @@
+"""The reference node: publishes the analytic ballistic trajectory of the active step.
+
+Subscribes ``/gait/step_plan`` (every plan kept, sorted by start time) and, on a timer at
+``rate_hz``, publishes ``/reference/segment_angles`` (JointState: names ``SEGMENTS``, position in
+rad, velocity in rad/s) for the step active at the current time: the ballistic step from the
+plan's ``z0`` to its ``zT`` in its duration (DESIGN section 5), evaluated at ``t - t_start`` and
+reordered into anatomical order for the plan's stance leg. Nothing is published before the
+first plan starts or after the last step ends. A resonant or malformed plan is logged once
+(``warn``) and skipped; the node never raises on bad input.
+"""
+
+from __future__ import annotations
+
+import bisect
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gait_contract.errors import GaitInputError
+from gait_contract.joints import SEGMENTS, segments_from_coordinates
+from gait_contract.node_api import NodeContext
+from gait_contract.records import JointStateRecord, StepPlan
+from gait_contract.topics import REFERENCE_SEGMENT_ANGLES, STEP_PLAN
+from gait_model.config import ModelConfig
+from gait_model.dynamics import linearisation
+from gait_reference.boundary_value import BallisticStep, ballistic_step
+
+__all__ = ['ReferenceNode']
+
+
+class ReferenceNode:
+    """ROS-free node (gait_contract.node_api) producing the analytic step reference."""
+
+    NAME: ClassVar[str] = 'reference'
+    PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS, 'rate_hz': 100.0}
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self._ctx = ctx
+        self._config = ModelConfig.from_parameters(ctx.parameter)
+        params = self._config.parameters()
+        self._B1, self._A = linearisation(params)
+        self._g = params.g
+        rate = float(ctx.parameter('rate_hz'))
+        if not np.isfinite(rate) or rate <= 0.0:
+            raise GaitInputError(f'reference rate_hz={rate!r}: expected a positive rate (Hz)')
+        self._plans: list[StepPlan] = []
+        self._starts: list[float] = []
+        self._steps: dict[int, BallisticStep | None] = {}   # keyed by plan index
+        self._warned: set[tuple[int, str]] = set()
+        self.published = 0
+        self.skipped_plans = 0
+        self._pub = ctx.create_publisher(REFERENCE_SEGMENT_ANGLES)
+        ctx.create_subscription(STEP_PLAN, self._on_plan)
+        ctx.create_timer(1.0 / rate, self._on_timer)
+
+    # ------------------------------------------------------------------ callbacks
+    def _warn_once(self, index: int, kind: str, message: str) -> None:
+        if (index, kind) not in self._warned:
+            self._warned.add((index, kind))
+            self._ctx.log('warn', message)
+
+    def _on_plan(self, record: Any) -> None:
+        try:
+            plan = StepPlan.from_array(record.data)
+        except (ValueError, AttributeError, TypeError) as err:
+            self._warn_once(-1, 'decode', f'ignoring malformed step plans: {err}')
+            self.skipped_plans += 1
+            return
+        if not (np.isfinite(plan.t_start_s) and np.isfinite(plan.duration_s)):
+            self._warn_once(plan.index, 'time', f'step {plan.index}: non-finite start/duration')
+            return
+        # A re-sent plan (latched topic) replaces the earlier one with the same index.
+        for i, old in enumerate(self._plans):
+            if old.index == plan.index:
+                del self._plans[i]
+                del self._starts[i]
+                self._steps.pop(plan.index, None)
+                break
+        pos = bisect.bisect_right(self._starts, plan.t_start_s)
+        self._plans.insert(pos, plan)
+        self._starts.insert(pos, plan.t_start_s)
+
+    def _step_for(self, plan: StepPlan) -> BallisticStep | None:
+        if plan.index not in self._steps:
+            try:
+                step: BallisticStep | None = ballistic_step(
+                    self._B1, self._A, plan.z0, plan.zT, plan.duration_s, self._g)
+            except GaitInputError as err:
+                self._warn_once(plan.index, 'plan', f'step {plan.index} skipped: {err}')
+                self.skipped_plans += 1
+                step = None
+            self._steps[plan.index] = step
+        return self._steps[plan.index]
+
+    def _active(self, t: float) -> StepPlan | None:
+        pos = bisect.bisect_right(self._starts, t) - 1
+        if pos < 0:
+            return None
+        plan = self._plans[pos]
+        if t > plan.t_end_s + 1e-9:
+            return None
+        return plan
+
+    def _on_timer(self) -> None:
+        t = float(self._ctx.now_s())
+        plan = self._active(t)
+        if plan is None:
+            return
+        step = self._step_for(plan)
+        if step is None:
+            return
+        tau = min(max(t - plan.t_start_s, 0.0), plan.duration_s)
+        z, dz = step.evaluate(tau)
+        self._pub.publish(JointStateRecord(
+            stamp_s=t,
+            names=SEGMENTS,
+            position=segments_from_coordinates(z, plan.stance),
+            velocity=segments_from_coordinates(dz, plan.stance),
+        ))
+        self.published += 1
+
+    def close(self) -> None:
+        """Nothing to release (idempotent)."""
