@@ -1,0 +1,117 @@
+"""The recorder node: every contract topic, as received, into one rosbag2 + MCAP bag.
+
+ROS-free (``gait_contract.node_api``): the same class runs in the local runtime and under
+rclpy. It subscribes to the serialized messages (CDR bytes, no decoding) of every topic in
+``gait_contract.topics.ALL_TOPICS`` and writes each with its receive time as log time.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+from typing import Any, ClassVar
+
+from gait_contract.errors import BagWriteError, ConfigError
+from gait_contract.node_api import NodeContext
+from gait_contract.topics import ALL_TOPICS, Topic
+from gait_record.bag import DEFAULT_CHUNK_SIZE, BagWriter
+
+__all__ = ['RecorderNode', 'parse_metadata_json']
+
+
+def parse_metadata_json(text: str) -> dict[str, str]:
+    """Custom bag metadata from the ``metadata_json`` parameter.
+
+    ``''`` is no metadata; otherwise a JSON object whose string values are kept as they are
+    and other values are stored as their JSON text.
+
+    Raises:
+        ConfigError: not a JSON object.
+    """
+    if not text:
+        return {}
+    try:
+        data = json.loads(text)
+    except ValueError:
+        data = None
+    if not isinstance(data, dict):
+        raise ConfigError('recorder.metadata_json', text, 'a JSON object')
+    return {
+        str(k): v if isinstance(v, str) else json.dumps(v, sort_keys=True)
+        for k, v in data.items()
+    }
+
+
+class RecorderNode:
+    """Records every contract topic into ``output_dir`` (a new rosbag2 directory).
+
+    Parameters: ``output_dir`` (the bag directory, must not exist), ``chunk_size`` (bytes
+    per MCAP chunk; a hard kill loses at most one chunk), ``metadata_json`` (custom bag
+    metadata, a JSON object).
+    """
+
+    NAME: ClassVar[str] = 'recorder'
+    PARAMETERS: ClassVar[dict[str, Any]] = {
+        'output_dir': 'bag',
+        'chunk_size': DEFAULT_CHUNK_SIZE,
+        'metadata_json': '',
+    }
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self._ctx = ctx
+        metadata = parse_metadata_json(str(ctx.parameter('metadata_json')))
+        chunk_size = ctx.parameter('chunk_size')
+        try:
+            chunk_size = int(chunk_size)
+        except (TypeError, ValueError):
+            raise ConfigError('recorder.chunk_size', chunk_size, 'an integer') from None
+        self._writer = BagWriter(
+            Path(str(ctx.parameter('output_dir'))), metadata=metadata, chunk_size=chunk_size)
+        self.dropped = 0
+        """Messages that could not be written (after ``close``, or a write error)."""
+        self._warned = False
+        for topic in ALL_TOPICS:
+            self._writer.add_topic(topic)
+            ctx.create_raw_subscription(topic, self._callback(topic))
+        ctx.log('info', f'recording {len(ALL_TOPICS)} topics to {self._writer.path}')
+
+    def _callback(self, topic: Topic) -> Any:
+        name = topic.name
+
+        def record(data: bytes, receive_time_ns: int) -> None:
+            self._record(name, data, receive_time_ns)
+
+        return record
+
+    def _record(self, name: str, data: bytes, receive_time_ns: int) -> None:
+        if self._writer.finished:
+            self.dropped += 1
+            return
+        try:
+            self._writer.write(name, data, receive_time_ns)
+        except BagWriteError as err:
+            self.dropped += 1
+            if not self._warned:
+                self._warned = True
+                self._ctx.log('error', f'recorder: {err} (further errors counted only)')
+
+    @property
+    def bag_dir(self) -> Path:
+        """The bag directory."""
+        return self._writer.path
+
+    @property
+    def writer(self) -> BagWriter:
+        """The underlying writer (counts, flushed counts)."""
+        return self._writer
+
+    def set_metadata(self, key: str, value: str) -> None:
+        """Add custom bag metadata (e.g. ``realtime_factor`` at the end of a run)."""
+        self._writer.set_metadata(key, value)
+
+    def close(self) -> None:
+        """Finish the bag (summary, ``metadata.yaml``); idempotent."""
+        if not self._writer.finished:
+            self._writer.finish()
+            self._ctx.log(
+                'info', f'bag {self._writer.path}: {self._writer.message_count} messages')
