@@ -1,0 +1,290 @@
+"""Model versus motion capture: the numbers of ``metrics.json`` (DESIGN section 11).
+
+All angles inside are rad; every number written is in degrees (``*_deg``) or ms.
+
+* ``rms_deg`` (raw): over the compared window (``RunData.window()``), mocap linearly
+  interpolated to the plant stamps, no smoothing: ``sqrt(mean((model - mocap)^2))``.
+* ``rms_deg_seed_style``: the seed's Appendix A method. A degree-15 least-squares polynomial
+  is fitted to the model output over the window (model stamps), evaluated at the raw mocap
+  stamps inside the window, and the RMS taken against the raw mocap there. The seed calls
+  MATLAB ``polyfit(x, y, 15)`` on raw seconds; here ``numpy.polynomial.Polynomial.fit`` maps
+  the window onto [-1, 1] first (same least-squares polynomial in exact arithmetic, but well
+  conditioned at degree 15). With fewer than 16 model samples the degree drops to n - 1.
+  One polynomial spans the whole window, as in the seed's two-step runs; over many steps a
+  degree-15 polynomial cannot follow the gait and this number grows (use the raw RMS).
+* ``joint_rms_deg``: the same raw RMS for clinical joint angles computed from the segment
+  angles of model and mocap alike, flexion positive (segment angles are absolute, from the
+  vertical, counter-clockwise positive, DESIGN section 2):
+
+  - hip flexion = thigh angle - trunk angle (the thigh rotated forward relative to the
+    trunk; a trunk leaning back opens the hip, i.e. extends it);
+  - knee flexion = thigh angle - shin angle (the shin rotated back relative to the thigh;
+    zero with the leg straight, positive when the knee bends).
+
+* ``steps[].endpoint_error_deg``: signed model - target at the step's end ``t_start +
+  duration``, the plant interpolated there; the target is the plan's ``zT`` (the mocap
+  posture at that heel strike as the playback planned it) mapped from the step's stance
+  coordinates to ``SEGMENTS``.
+  Null when the plant did not reach the step's end.
+* ``mpc``: counts are the final running counters of ``/mpc/diagnostics`` (they count every
+  solve even if a row was lost); solve-time percentiles (linear interpolation) over the
+  recorded rows; ``rate_hz`` from the bag metadata (else the median solve rate).
+
+Output is deterministic: ``metrics_json`` writes ``json.dumps(sort_keys=True, indent=2)`` of
+full-precision floats, so two identical runs give byte-identical files. Non-finite values
+become ``null``.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from collections.abc import Mapping, Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.polynomial import Polynomial
+from numpy.typing import NDArray
+
+from gait_contract.joints import SEGMENTS, segments_from_coordinates
+from gait_contract.layouts import MPC_DIAGNOSTICS
+from gait_record.run_data import RunData
+
+__all__ = [
+    'JOINTS',
+    'SEED_DEGREE',
+    'SEED_PUBLISHED_RMS_DEG',
+    'compute_metrics',
+    'joint_angles',
+    'metrics_json',
+    'rms_deg',
+    'seed_style_rms_deg',
+    'summarise_metrics',
+    'write_metrics',
+]
+
+SEED_DEGREE = 15
+"""Degree of the seed's smoothing polynomial (Appendix A, ``polyfit(x, y, 15)``)."""
+
+JOINTS: tuple[str, ...] = ('right_hip', 'left_hip', 'right_knee', 'left_knee')
+"""Clinical joint angles in ``joint_rms_deg`` (flexion positive)."""
+
+_SEG = {name: i for i, name in enumerate(SEGMENTS)}
+# joint -> (a, b): flexion = angle[a] - angle[b] (see the module docstring).
+_JOINT_DEF = {
+    'right_hip': ('right_thigh', 'trunk'),
+    'left_hip': ('left_thigh', 'trunk'),
+    'right_knee': ('right_thigh', 'right_shin'),
+    'left_knee': ('left_thigh', 'left_shin'),
+}
+
+SEED_PUBLISHED_RMS_DEG: dict[str, dict[str, float]] = {
+    'model 1': {'right_thigh': 6.2546, 'left_thigh': 7.5277,
+                'right_shin': 8.3327, 'left_shin': 7.9761},
+    'model 2': {'right_thigh': 6.8226, 'left_thigh': 6.6601,
+                'right_shin': 5.95, 'left_shin': 10.145},
+}
+"""The seed's published errors (section 6.2, "MSE", in fact the RMS of its Appendix A code,
+after its degree-15 smoothing); it calls the thighs "hip". No trunk value is published."""
+
+
+def joint_angles(angles: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Clinical joint flexion angles from segment angles.
+
+    Args:
+        angles: (..., 5) absolute segment angles, order ``SEGMENTS`` (rad).
+
+    Returns:
+        (..., 4) flexion angles (rad), order ``JOINTS``: hip = thigh - trunk,
+        knee = thigh - shin, flexion positive.
+    """
+    a = np.asarray(angles, dtype=float)
+    return np.stack([a[..., _SEG[p]] - a[..., _SEG[d]] for p, d in
+                     (_JOINT_DEF[j] for j in JOINTS)], axis=-1)
+
+
+def rms_deg(diff_rad: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Root mean square over axis 0 of a difference in rad, returned in degrees."""
+    d = np.asarray(diff_rad, dtype=float)
+    return np.degrees(np.sqrt(np.mean(d * d, axis=0)))
+
+
+def seed_style_rms_deg(
+    model_t: NDArray[np.float64], model_y: NDArray[np.float64],
+    mocap_t: NDArray[np.float64], mocap_y: NDArray[np.float64],
+    degree: int = SEED_DEGREE,
+) -> NDArray[np.float64]:
+    """The seed's RMS: polynomial fit of the model output, evaluated at the mocap stamps.
+
+    Args:
+        model_t: (n,) model stamps (s).
+        model_y: (n, k) model values (rad).
+        mocap_t: (m,) mocap stamps (s), inside the model's span.
+        mocap_y: (m, k) mocap values (rad).
+        degree: polynomial degree (the seed's 15; at most n - 1 is used).
+
+    Returns:
+        (k,) RMS of ``fit(mocap_t) - mocap_y`` in degrees; NaN for a column whose model values
+        are not all finite. The fit is ``numpy.polynomial.Polynomial.fit`` (least squares on
+        the domain scaled to [-1, 1]).
+    """
+    t = np.asarray(model_t, dtype=float)
+    y = np.asarray(model_y, dtype=float).reshape(t.size, -1)
+    tm = np.asarray(mocap_t, dtype=float)
+    ym = np.asarray(mocap_y, dtype=float).reshape(tm.size, -1)
+    deg = min(int(degree), t.size - 1)
+    fitted = np.full((tm.size, y.shape[1]), np.nan)
+    for k in range(y.shape[1]):
+        if np.all(np.isfinite(y[:, k])):
+            fitted[:, k] = Polynomial.fit(t, y[:, k], deg)(tm)
+    return rms_deg(fitted - ym)
+
+
+def _num(value: float | np.floating | None) -> float | None:
+    if value is None:
+        return None
+    v = float(value)
+    return v if math.isfinite(v) else None
+
+
+def _by_name(names: Sequence[str], values: NDArray[np.float64]) -> dict[str, float | None]:
+    return {n: _num(v) for n, v in zip(names, values, strict=True)}
+
+
+def _steps(run: RunData, t1: float) -> list[dict[str, Any]]:
+    plant = run.plant
+    dt = float(np.median(np.diff(plant.times_s))) if len(plant) > 1 else 0.0
+    last = float(plant.times_s[-1]) + dt
+    out = []
+    for plan in run.plans:
+        if plan.t_start_s >= t1:
+            continue  # never simulated
+        t_end = plan.t_end_s
+        target = segments_from_coordinates(plan.zT, plan.stance)
+        error: dict[str, float | None] | None = None
+        if plant.times_s[0] <= t_end <= last:
+            error = _by_name(SEGMENTS, np.degrees(plant.angles_at(t_end) - target))
+        out.append({
+            'index': int(plan.index), 'stance': plan.stance.label,
+            't_start': float(plan.t_start_s), 'duration': float(plan.duration_s),
+            'endpoint_error_deg': error,
+        })
+    return out
+
+
+def _mpc(run: RunData) -> dict[str, Any]:
+    diag = run.diagnostics
+    col = MPC_DIAGNOSTICS.index
+    solve_ms = diag[:, col('solve_ms')]
+    solve_ms = solve_ms[np.isfinite(solve_ms)]
+
+    def count(name: str, default: int) -> int:
+        values = diag[:, col(name)]
+        values = values[np.isfinite(values)]
+        return int(values.max()) if values.size else default
+
+    has = solve_ms.size > 0
+    return {
+        'solves': count('solves', diag.shape[0]),
+        'failures': count('failures', 0),
+        'deadline_misses': count('deadline_misses', 0),
+        'solve_ms_p50': _num(np.percentile(solve_ms, 50)) if has else None,
+        'solve_ms_p99': _num(np.percentile(solve_ms, 99)) if has else None,
+        'solve_ms_max': _num(solve_ms.max()) if has else None,
+        'rate_hz': _num(run.rate_hz),
+    }
+
+
+def compute_metrics(run: RunData) -> dict[str, Any]:
+    """The ``metrics.json`` content of a run (DESIGN section 11); see the module docstring.
+
+    Raises ``BagReadError`` when plant, mocap and step plans do not overlap in time.
+    """
+    t0, t1 = run.window()
+    plant = run.plant.within(t0, t1)
+    mocap_at_plant = run.mocap.angles_at(plant.times_s)
+    mocap = run.mocap.within(t0, t1)
+    raw = rms_deg(plant.angles - mocap_at_plant)
+    joints = rms_deg(joint_angles(plant.angles) - joint_angles(mocap_at_plant))
+    if len(mocap):
+        seed = seed_style_rms_deg(plant.times_s, plant.angles, mocap.times_s, mocap.angles)
+    else:
+        seed = np.full(len(SEGMENTS), np.nan)
+    return {
+        'mode': run.mode,
+        'mocap': run.mocap_name,
+        'subject': run.subject,
+        'steps': _steps(run, t1),
+        'rms_deg': _by_name(SEGMENTS, raw),
+        'rms_deg_seed_style': _by_name(SEGMENTS, seed),
+        'joint_rms_deg': _by_name(JOINTS, joints),
+        'mpc': _mpc(run),
+        'realtime_factor': _num(run.realtime_factor),
+    }
+
+
+def metrics_json(metrics: Mapping[str, Any]) -> str:
+    """Deterministic JSON text: sorted keys, indent 2, full floats, trailing newline."""
+    return json.dumps(metrics, sort_keys=True, indent=2, allow_nan=False) + '\n'
+
+
+def write_metrics(metrics: Mapping[str, Any], path: str | Path) -> Path:
+    """Write ``metrics_json(metrics)`` to ``path`` (parents created); returns the path."""
+    p = Path(path)
+    p.parent.mkdir(parents=True, exist_ok=True)
+    p.write_text(metrics_json(metrics), encoding='utf-8')
+    return p
+
+
+# -- text summary (printed by ``gait-sim run`` and ``gait-sim compare``) --------------------
+SEGMENT_LABELS = {'trunk': 'trunk', 'right_thigh': 'R thigh', 'left_thigh': 'L thigh',
+                  'right_shin': 'R shin', 'left_shin': 'L shin'}
+JOINT_LABELS = {'right_hip': 'R hip', 'left_hip': 'L hip',
+                'right_knee': 'R knee', 'left_knee': 'L knee'}
+
+
+def fmt(value: float | None, digits: int = 2) -> str:
+    """A number for tables; ``-`` for None/NaN."""
+    if value is None or not math.isfinite(float(value)):
+        return '-'
+    return f'{float(value):.{digits}f}'
+
+
+def endpoint_max_deg(metrics: Mapping[str, Any]) -> dict[str, float | None]:
+    """Largest |end-point error| (deg) over the steps, per segment (None without any)."""
+    out: dict[str, float | None] = {}
+    for seg in SEGMENTS:
+        vals = [abs(s['endpoint_error_deg'][seg]) for s in metrics.get('steps', [])
+                if s.get('endpoint_error_deg') and s['endpoint_error_deg'].get(seg) is not None]
+        out[seg] = max(vals) if vals else None
+    return out
+
+
+def summarise_metrics(metrics: Mapping[str, Any]) -> str:
+    """A plain-text table of one run's metrics (degrees, ms), for the terminal."""
+    head = f'{"(deg)":<24}' + ''.join(f'{SEGMENT_LABELS[s]:>9}' for s in SEGMENTS)
+    ends = endpoint_max_deg(metrics)
+    rows = [
+        ('RMS vs mocap (raw)', metrics.get('rms_deg') or {}),
+        (f'RMS seed-style (deg {SEED_DEGREE})', metrics.get('rms_deg_seed_style') or {}),
+        ('end-point max |error|', ends),
+    ]
+    lines = [head]
+    for label, values in rows:
+        lines.append(f'{label:<24}' + ''.join(f'{fmt(values.get(s)):>9}' for s in SEGMENTS))
+    jr = metrics.get('joint_rms_deg') or {}
+    lines.append('joint RMS (flexion):     ' + '  '.join(
+        f'{JOINT_LABELS[j]} {fmt(jr.get(j))}' for j in JOINTS))
+    mpc = metrics.get('mpc') or {}
+    period = (f' (period {fmt(1000.0 / mpc["rate_hz"])} ms)' if mpc.get('rate_hz') else '')
+    lines.append(
+        f'MPC: {mpc.get("solves", 0)} solves, {mpc.get("failures", 0)} failures, '
+        f'{mpc.get("deadline_misses", 0)} deadline misses; solve ms p50 '
+        f'{fmt(mpc.get("solve_ms_p50"))}, p99 {fmt(mpc.get("solve_ms_p99"))}, max '
+        f'{fmt(mpc.get("solve_ms_max"))}{period}')
+    steps = metrics.get('steps') or []
+    lines.append(f'steps: {len(steps)}; mode {metrics.get("mode") or "-"}; mocap '
+                 f'{metrics.get("mocap") or "-"}; real-time factor '
+                 f'{fmt(metrics.get("realtime_factor"))}')
+    return '\n'.join(lines)
