@@ -1,0 +1,173 @@
+"""Mocap playback core (ROS-free): a file or the default gait -> step plans and a frame stream.
+
+``load_schedule`` is the one entry point the playback node and ``gait-sim run`` share: it reads
+the file (or builds the bundled default gait when the file name is empty), detects the gait
+events and plans the steps with the model's segment lengths. ``Playback`` then turns the
+selected window into records on the run clock: run time ``t = mocap time - schedule.t0_s``,
+so step 0 starts at 0 s; the stream covers ``0 <= t <= end of the last step``.
+
+Resampling: at the capture rate the stream is the captured frames themselves; at any other
+rate, angles, rates and points are linearly interpolated at ``k / rate_hz``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gait_contract.errors import GaitInputError
+from gait_contract.joints import SEGMENTS
+from gait_contract.records import JointStateRecord, MarkerArrayRecord, MultiArrayRecord
+from gait_mocap.events import GaitEvents, detect_gait_events
+from gait_mocap.markers import stick_figure
+from gait_mocap.segments import SagittalKinematics, sagittal_kinematics
+from gait_mocap.steps import StepSchedule, plan_steps
+
+__all__ = ['Playback', 'load_kinematics', 'load_schedule', 'mocap_height_m']
+
+_TIME_EPS_S = 1e-9
+
+
+def load_kinematics(
+    mocap_file: str | Path | None, *, unit: str | None = None, strides: int = 3,
+) -> tuple[SagittalKinematics, GaitEvents]:
+    """Kinematics and gait events of a file, or of the default gait when the name is empty.
+
+    Args:
+        mocap_file: ``.bvh``/``.c3d`` path; ``''`` or None = the bundled default gait.
+        unit: length-unit override for files (``''``/None = detect).
+        strides: default-gait strides (ignored for files).
+
+    Raises:
+        GaitInputError: bad file (see ``read_mocap``).
+    """
+    if mocap_file is None or str(mocap_file) == '':
+        from gait_mocap.default_gait import default_events, default_kinematics
+
+        return default_kinematics(strides), default_events(strides)
+    from gait_mocap.read import read_mocap
+
+    kin = sagittal_kinematics(read_mocap(mocap_file, unit=unit or None))
+    return kin, detect_gait_events(kin)
+
+
+def mocap_height_m(mocap_file: str | Path | None, *, unit: str | None = None) -> float:
+    """Subject height (m) recorded in or estimated from a file (1.78 m for the default gait)."""
+    return float(load_kinematics(mocap_file, unit=unit, strides=1)[0].height_m)
+
+
+def load_schedule(
+    mocap_file: str | Path | None,
+    *,
+    steps: int | None,
+    first_step: int = 0,
+    thigh_length_m: float,
+    shin_length_m: float,
+    unit: str | None = None,
+) -> tuple[SagittalKinematics, GaitEvents, StepSchedule]:
+    """Kinematics, events and the step schedule of a file or of the default gait.
+
+    Args:
+        mocap_file: ``.bvh``/``.c3d`` path; ``''`` or None = the bundled default gait (as
+            many strides as the steps need).
+        steps: number of steps; None or 0 = all available.
+        first_step: index of the first step used.
+        thigh_length_m: the model's thigh length ``La`` (m).
+        shin_length_m: the model's shin length ``Lb`` (m).
+        unit: length-unit override for files.
+
+    Raises:
+        GaitInputError: bad file, no detectable steps, fewer steps than asked.
+    """
+    n_steps = None if not steps else int(steps)
+    strides = max(1, math.ceil((first_step + (n_steps or 6)) / 2))
+    kin, events = load_kinematics(mocap_file, unit=unit, strides=strides)
+    schedule = plan_steps(kin, events, thigh_length_m=thigh_length_m,
+                          shin_length_m=shin_length_m, n_steps=n_steps, first_step=first_step)
+    return kin, events, schedule
+
+
+@dataclass(frozen=True)
+class _Window:
+    stamps: NDArray[np.float64]
+    angles: NDArray[np.float64]
+    rates: NDArray[np.float64]
+    points: dict[str, NDArray[np.float64]]
+
+
+class Playback:
+    """The playback window of a schedule as records on the run clock.
+
+    Args:
+        kin: kinematics of the whole trial.
+        schedule: the selected steps (``plan_steps``).
+        rate_hz: output rate (Hz); 0 = the capture rate (the frames themselves).
+
+    Attributes:
+        stamps_s: run-clock stamps of the samples, shape (n,), s.
+        period_s: nominal sample period (s).
+        x_offset_m: sagittal ``x`` of the first step's stance ankle, subtracted in markers so
+            that the stance ankle of step 0 is at the world origin.
+    """
+
+    def __init__(self, kin: SagittalKinematics, schedule: StepSchedule,
+                 rate_hz: float = 0.0) -> None:
+        if not schedule.plans:
+            raise GaitInputError(f'{kin.source}: no steps to play')
+        if not (math.isfinite(rate_hz) and rate_hz >= 0.0):
+            raise GaitInputError(f'playback rate {rate_hz} Hz: expected >= 0 (0 = capture rate)')
+        self.kin = kin
+        self.schedule = schedule
+        first, last = schedule.frames[0][0], schedule.frames[-1][1]
+        if rate_hz == 0.0:
+            sel = slice(first, last + 1)
+            self._w = _Window(kin.times_s[sel] - schedule.t0_s, kin.angles[sel], kin.rates[sel],
+                              {k: v[sel] for k, v in kin.points.items()})
+            self.period_s = 1.0 / kin.rate_hz
+        else:
+            t_end = float(kin.times_s[last] - schedule.t0_s)
+            stamps = np.arange(math.floor(t_end * rate_hz + 1e-9) + 1) / rate_hz
+            t_mocap = stamps + schedule.t0_s
+
+            def interp(values: NDArray[np.float64]) -> NDArray[np.float64]:
+                return np.stack([np.interp(t_mocap, kin.times_s, values[:, j])
+                                 for j in range(values.shape[1])], axis=1)
+
+            self._w = _Window(stamps, interp(kin.angles), interp(kin.rates),
+                              {k: interp(v) for k, v in kin.points.items()})
+            self.period_s = 1.0 / rate_hz
+        stance = schedule.plans[0].stance.label
+        self.x_offset_m = float(kin.points[f'{stance}_ankle'][first, 0])
+
+    @property
+    def stamps_s(self) -> NDArray[np.float64]:
+        """Run-clock stamps of the samples (s)."""
+        return self._w.stamps
+
+    @property
+    def n_samples(self) -> int:
+        """Number of samples in the window."""
+        return int(self._w.stamps.size)
+
+    def step_plan_records(self) -> list[MultiArrayRecord]:
+        """One ``/gait/step_plan`` record per step, in step order."""
+        return [plan.to_record() for plan in self.schedule.plans]
+
+    def segment_angles(self, k: int) -> JointStateRecord:
+        """Sample ``k`` as a ``/mocap/segment_angles`` record (rad, rad/s, order SEGMENTS)."""
+        return JointStateRecord(stamp_s=float(self._w.stamps[k]), names=SEGMENTS,
+                                position=self._w.angles[k], velocity=self._w.rates[k])
+
+    def markers(self, k: int) -> MarkerArrayRecord:
+        """Sample ``k`` as a ``/mocap/markers`` stick figure (world frame REP-103)."""
+        return stick_figure({name: p[k] for name, p in self._w.points.items()},
+                            float(self._w.stamps[k]), x_offset_m=self.x_offset_m)
+
+    def due(self, start: int, now_s: float) -> range:
+        """Indices ``start <= k`` of samples stamped at or before ``now_s`` (run clock)."""
+        stop = int(np.searchsorted(self._w.stamps, now_s + _TIME_EPS_S, side='right'))
+        return range(start, max(start, stop))

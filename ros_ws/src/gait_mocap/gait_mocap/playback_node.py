@@ -1,0 +1,92 @@
+"""The mocap playback node (ROS-free, ``gait_contract.node_api``): step plans and the capture.
+
+At construction it loads the file (or the bundled default gait when ``mocap_file`` is empty),
+plans the steps with the model's segment lengths (``gait_model.config.ModelConfig``) and
+publishes every step plan once on ``/gait/step_plan`` (transient-local, so late subscribers
+get them). A timer at the output rate then publishes, for every sample of the simulated window
+whose run-clock stamp has been reached, ``/mocap/segment_angles`` (position rad, velocity
+rad/s, names ``SEGMENTS``) and, if ``publish_markers``, a ``/mocap/markers`` stick figure.
+The run clock is the runtime clock minus its value at construction; run time 0 is the first
+step's heel strike (mocap time ``schedule.t0_s``). After the window it publishes nothing.
+
+A bad file or setting raises ``GaitInputError`` from the constructor (it is configuration,
+not a message: ``gait-sim run`` turns it into one line and exit code 2).
+"""
+
+from __future__ import annotations
+
+from typing import Any, ClassVar
+
+from gait_contract.node_api import NodeContext
+from gait_contract.records import StepPlan
+from gait_contract.topics import MOCAP_MARKERS, MOCAP_SEGMENT_ANGLES, STEP_PLAN
+from gait_mocap.playback import Playback, load_schedule
+from gait_model.config import ModelConfig
+
+__all__ = ['PlaybackNode']
+
+
+class PlaybackNode:
+    """Plays motion capture (or the default gait) into the graph.
+
+    Parameters (``PARAMETERS``): ``mocap_file`` (``''`` = default gait), ``steps`` (number of
+    steps, 0 = all), ``first_step``, ``rate_hz`` (0.0 = capture rate), ``unit`` (``''`` =
+    detect), ``publish_markers``, plus ``ModelConfig.PARAMETERS`` (subject and model, for the
+    segment lengths the boundary velocities are made consistent with).
+
+    Attributes:
+        plans: the published step plans (run clock).
+        kinematics, events, schedule: what ``load_schedule`` returned.
+        playback: the sample stream.
+    """
+
+    NAME: ClassVar[str] = 'mocap_playback'
+    PARAMETERS: ClassVar[dict[str, Any]] = {
+        'mocap_file': '',
+        'steps': 2,
+        'first_step': 0,
+        'rate_hz': 0.0,
+        'unit': '',
+        'publish_markers': True,
+        **ModelConfig.PARAMETERS,
+    }
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self._ctx = ctx
+        params = ModelConfig.from_parameters(ctx.parameter).parameters()
+        self.kinematics, self.events, self.schedule = load_schedule(
+            str(ctx.parameter('mocap_file')),
+            steps=int(ctx.parameter('steps')),
+            first_step=int(ctx.parameter('first_step')),
+            thigh_length_m=float(params.La),
+            shin_length_m=float(params.Lb),
+            unit=str(ctx.parameter('unit')) or None,
+        )
+        self.playback = Playback(self.kinematics, self.schedule, float(ctx.parameter('rate_hz')))
+        self.plans: tuple[StepPlan, ...] = self.schedule.plans
+        self._markers = bool(ctx.parameter('publish_markers'))
+        self._angles_pub = ctx.create_publisher(MOCAP_SEGMENT_ANGLES)
+        self._markers_pub = ctx.create_publisher(MOCAP_MARKERS) if self._markers else None
+        plan_pub = ctx.create_publisher(STEP_PLAN)
+        for record in self.playback.step_plan_records():
+            plan_pub.publish(record)
+        self._t_origin = float(ctx.now_s())
+        self._next = 0
+        self._closed = False
+        ctx.log('info', f'mocap playback: {self.kinematics.source}, {len(self.plans)} steps, '
+                        f'{self.playback.n_samples} samples at {1.0 / self.playback.period_s:g} Hz')
+        ctx.create_timer(self.playback.period_s, self._tick)
+
+    def _tick(self) -> None:
+        if self._closed or self._next >= self.playback.n_samples:
+            return
+        due = self.playback.due(self._next, float(self._ctx.now_s()) - self._t_origin)
+        for k in due:
+            self._angles_pub.publish(self.playback.segment_angles(k))
+            if self._markers_pub is not None:
+                self._markers_pub.publish(self.playback.markers(k))
+        self._next = due.stop
+
+    def close(self) -> None:
+        """Stop publishing (idempotent)."""
+        self._closed = True
