@@ -22,6 +22,8 @@ VERBS: dict[str, tuple[str, str]] = {
     'run': ('gait_sim.cli.run', 'run the node graph offline and write bag, metrics, figures'),
     'compare': ('gait_sim.cli.compare', 'recompute metrics and figures from recorded bags'),
     'bench': ('gait_sim.cli.bench', 'benchmark MPC solve time and real-time factor'),
+    'batch': ('gait_sim.cli.batch', 'run every trial x setting of a grid; one results table'),
+    'replay': ('gait_sim.cli.replay', 'stream a recorded bag to Foxglove, like ros2 bag play'),
 }
 
 

@@ -1,4 +1,8 @@
-"""Shared fixtures: the read-only motion capture under ../shared/data (skipped when absent)."""
+"""Shared test fixtures: the read-only motion capture under ../shared/data (skipped when absent).
+
+It sits at the repository root, not in tests/, so that pytest puts the root (not tests/) on
+sys.path: tests/gait_model/ and friends must never shadow the installed packages.
+"""
 
 from __future__ import annotations
 
@@ -6,7 +10,7 @@ from pathlib import Path
 
 import pytest
 
-REPO = Path(__file__).resolve().parents[1]
+REPO = Path(__file__).resolve().parent
 SHARED_DATA = (REPO.parent / 'shared' / 'data' / 'mocap').resolve()
 CMU_DIR = SHARED_DATA / 'cmu'
 C3D_DIR = SHARED_DATA / 'c3d'
