@@ -14,6 +14,7 @@
   <exec_depend>gait_mpc</exec_depend>
   <exec_depend>gait_plant</exec_depend>
   <exec_depend>gait_record</exec_depend>
+  <exec_depend>ament_index_python</exec_depend>
   <exec_depend>launch</exec_depend>
   <exec_depend>launch_ros</exec_depend>
 

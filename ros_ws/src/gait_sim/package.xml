@@ -17,6 +17,9 @@
   <exec_depend>gait_mocap</exec_depend>
   <exec_depend>gait_record</exec_depend>
 
+  <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>
+
   <test_depend>python3-pytest</test_depend>
 
   <export>

@@ -70,7 +70,6 @@ class PlaybackNode:
         plan_pub = ctx.create_publisher(STEP_PLAN)
         for record in self.playback.step_plan_records():
             plan_pub.publish(record)
-        self._t_origin = float(ctx.now_s())
         self._next = 0
         self._closed = False
         ctx.log('info', f'mocap playback: {self.kinematics.source}, {len(self.plans)} steps, '
@@ -80,7 +79,8 @@ class PlaybackNode:
     def _tick(self) -> None:
         if self._closed or self._next >= self.playback.n_samples:
             return
-        due = self.playback.due(self._next, float(self._ctx.now_s()) - self._t_origin)
+        # The run clock is shared by every node (0 = start of step 0), also under ROS.
+        due = self.playback.due(self._next, float(self._ctx.now_s()))
         for k in due:
             self._angles_pub.publish(self.playback.segment_angles(k))
             if self._markers_pub is not None:
