@@ -33,7 +33,8 @@ RUN pip3 install --break-system-packages \
       'mcap-ros2-support>=0.5,<1' \
       'ezc3d>=1.5,<2' \
       'tqdm>=4.66,<5' \
-      'foxglove-sdk>=0.30,<0.31'
+      'foxglove-sdk>=0.30,<0.31' \
+      'dask[distributed]>=2024.1,<2027'
 
 RUN source /opt/ros/jazzy/setup.bash \
  && colcon build --symlink-install

@@ -25,7 +25,7 @@ __all__ = [
     'detect_gait_events',
     'load_kinematics',
     'load_schedule',
-    'mocap_height_m',
+    'subject_parameters',
     'plan_steps',
     'read_mocap',
     'sagittal_kinematics',
@@ -38,7 +38,7 @@ _WHERE = {
     'StepSchedule': 'steps', 'plan_steps': 'steps',
     'default_events': 'default_gait', 'default_kinematics': 'default_gait',
     'Playback': 'playback', 'load_kinematics': 'playback', 'load_schedule': 'playback',
-    'mocap_height_m': 'playback',
+    'subject_parameters': 'playback',
 }
 
 

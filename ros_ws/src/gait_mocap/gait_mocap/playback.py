@@ -27,7 +27,7 @@ from gait_mocap.markers import stick_figure
 from gait_mocap.segments import SagittalKinematics, sagittal_kinematics
 from gait_mocap.steps import StepSchedule, plan_steps
 
-__all__ = ['Playback', 'load_kinematics', 'load_schedule', 'mocap_height_m']
+__all__ = ['Playback', 'load_kinematics', 'load_schedule', 'subject_parameters']
 
 _TIME_EPS_S = 1e-9
 
@@ -55,9 +55,23 @@ def load_kinematics(
     return kin, detect_gait_events(kin)
 
 
-def mocap_height_m(mocap_file: str | Path | None, *, unit: str | None = None) -> float:
-    """Subject height (m) recorded in or estimated from a file (1.78 m for the default gait)."""
-    return float(load_kinematics(mocap_file, unit=unit, strides=1)[0].height_m)
+def subject_parameters(
+    mocap_file: str | Path | None, *, unit: str | None = None
+) -> dict[str, float]:
+    """The subject's height and segment lengths as a capture gives them (node parameters).
+
+    ``{'subject.height_m', 'model.thigh_length_m', 'model.shin_length_m'}`` in m, from the
+    file's skeleton (hip-knee and knee-ankle joint centres) or, for the default gait, its
+    documented subject (1.78 m, lengths 0 = the parameter set's regression). A predictive run
+    may use these: they are anthropometrics, not trajectory.
+    """
+    kin = load_kinematics(mocap_file, unit=unit, strides=1)[0]
+    if not mocap_file:
+        return {'subject.height_m': float(kin.height_m), 'model.thigh_length_m': 0.0,
+                'model.shin_length_m': 0.0}
+    return {'subject.height_m': float(kin.height_m),
+            'model.thigh_length_m': float(kin.thigh_length_m),
+            'model.shin_length_m': float(kin.shin_length_m)}
 
 
 def load_schedule(

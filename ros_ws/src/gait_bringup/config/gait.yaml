@@ -1,0 +1,105 @@
+# Parameters of the five gait nodes, ROS 2 parameter-file format (one section per node name).
+# Used by `ros2 launch gait_bringup gait.launch.py` (params_file) and `gait-sim run --config`.
+# Values are the node classes' PARAMETERS defaults (tests/gait_bringup checks they stay equal);
+# regenerate with `python -m gait_sim.params > ros_ws/src/gait_bringup/config/gait.yaml`,
+# or copy the file to change values. Types are ROS 2's: doubles need a decimal point (70.0).
+# Units: SI (kg, m, s, rad, N·m, Hz); dotted names (subject.mass_kg) nest as YAML maps.
+mocap_playback:
+  ros__parameters:
+    mocap_file: ''
+    steps: 2
+    first_step: 0
+    rate_hz: 0.0
+    unit: ''
+    publish_markers: true
+    subject:
+      mass_kg: 70.0
+      height_m: 1.78
+    model:
+      parameter_set: de_leva
+      thigh_length_m: 0.0
+      shin_length_m: 0.0
+reference:
+  ros__parameters:
+    subject:
+      mass_kg: 70.0
+      height_m: 1.78
+    model:
+      parameter_set: de_leva
+      thigh_length_m: 0.0
+      shin_length_m: 0.0
+    rate_hz: 100.0
+mpc:
+  ros__parameters:
+    subject:
+      mass_kg: 70.0
+      height_m: 1.78
+    model:
+      parameter_set: de_leva
+      thigh_length_m: 0.0
+      shin_length_m: 0.0
+    mpc:
+      rate_hz: 100.0
+      solver: fatrop
+      knots: 12
+      max_iter: 100
+      tol: 0.0001
+      deadline_s: 0.0
+      warm_start: primal
+      presolve: true
+      warm_mu_init: 0.001
+      jit: true
+      weights:
+        effort: 0.3
+        torque_rate: 0.3
+        terminal_angle: 10000.0
+        terminal_rate: 10.0
+        tracking: 30.0
+      tracking:
+        coordinates: psi
+        reference: linear
+      landing: next_step
+      bounds:
+        hip_flexion_nm: 150.0
+        hip_extension_nm: 200.0
+        knee_extension_nm: 200.0
+        knee_flexion_nm: 130.0
+        ankle_plantarflexion_nm: 180.0
+        ankle_dorsiflexion_nm: 50.0
+      range:
+        knee_flexion_min_rad: 0.0
+        knee_flexion_max_rad: 2.4
+        hip_flexion_min_rad: -0.6
+        hip_flexion_max_rad: 2.1
+        tolerance_rad: 0.02
+      clearance:
+        height_m: 0.1
+        start_fraction: 0.15
+        end_fraction: 0.85
+        toe_off_hold: true
+        tolerance_m: 0.005
+    mode: predictive
+    mocap_file: ''
+    steps: 2
+    first_step: 0
+    unit: ''
+plant:
+  ros__parameters:
+    subject:
+      mass_kg: 70.0
+      height_m: 1.78
+    model:
+      parameter_set: de_leva
+      thigh_length_m: 0.0
+      shin_length_m: 0.0
+    plant:
+      rate_hz: 100.0
+      internal_rate_hz: 1000.0
+      impact: relabel
+      integrator: rk4
+      ground_tolerance_m: 0.005
+recorder:
+  ros__parameters:
+    output_dir: bag
+    chunk_size: 262144
+    metadata_json: ''

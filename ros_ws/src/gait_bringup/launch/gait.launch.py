@@ -1,0 +1,76 @@
+"""The gait node graph (DESIGN section 1): five nodes, one YAML parameter file.
+
+    ros2 launch gait_bringup gait.launch.py mocap_file:=/data/walk.bvh output_dir:=/runs/bag
+
+Arguments: ``params_file`` (default: this package's ``config/gait.yaml``), ``start_delay_s``,
+and those of ``ARGUMENTS``: ``mocap_file`` (BVH/C3D), ``output_dir`` (the recorder's bag
+directory), ``mode`` (``predictive``/``tracking``), ``phases``. A non-empty one overrides the
+YAML for every node that declares that parameter; empty keeps the YAML's value.
+
+Every node also gets ``run_start_ns`` (the rclpy adapter's parameter): the ROS time of run
+time 0, ``start_delay_s`` after the launch, the same for all five, so that they share one run
+clock as in the local runtime (the delay lets every node start and the latched step plans
+arrive first).
+"""
+
+from __future__ import annotations
+
+import os
+import time
+
+from ament_index_python.packages import get_package_share_directory
+from launch import LaunchDescription
+from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.substitutions import LaunchConfiguration
+from launch_ros.actions import Node
+
+NODES = (
+    # (package, executable, node name): the console scripts of the packages' setup.py
+    ('gait_mocap', 'playback', 'mocap_playback'),
+    ('gait_reference', 'reference', 'reference'),
+    ('gait_mpc', 'mpc', 'mpc'),
+    ('gait_plant', 'plant', 'plant'),
+    ('gait_record', 'recorder', 'recorder'),
+)
+
+ARGUMENTS = {
+    # launch argument: (default, parameter name, nodes that declare it, description)
+    'mocap_file': ('', 'mocap_file', ('mocap_playback', 'mpc'),
+                   'motion capture file (BVH or C3D); empty: the YAML\'s (default gait)'),
+    'output_dir': ('', 'output_dir', ('recorder',),
+                   "the recorder's rosbag2 directory (must not exist); empty: the YAML's"),
+    'mode': ('', 'mode', ('mpc',), "predictive or tracking; empty: the YAML's"),
+    'phases': ('seed', 'phases', (),
+               'seed (single support only) or double (with double support); no node '
+               'declares it yet, so it has no effect'),
+}
+
+
+def _nodes(context, *_args, **_kwargs):
+    params_file = LaunchConfiguration('params_file').perform(context)
+    values = {arg: LaunchConfiguration(arg).perform(context) for arg in ARGUMENTS}
+    delay_s = float(LaunchConfiguration('start_delay_s').perform(context))
+    run_start_ns = time.time_ns() + round(delay_s * 1e9)
+    actions = []
+    for package, executable, name in NODES:
+        overrides = {param: values[arg] for arg, (_, param, nodes, _) in ARGUMENTS.items()
+                     if name in nodes and values[arg] != ''}
+        overrides['run_start_ns'] = run_start_ns
+        actions.append(Node(
+            package=package, executable=executable, name=name, output='screen',
+            parameters=[params_file, overrides]))
+    return actions
+
+
+def generate_launch_description():
+    default_params = os.path.join(
+        get_package_share_directory('gait_bringup'), 'config', 'gait.yaml')
+    arguments = [
+        DeclareLaunchArgument('params_file', default_value=default_params,
+                              description='ROS 2 parameter file for the five nodes'),
+        DeclareLaunchArgument('start_delay_s', default_value='5.0',
+                              description='run time 0 is this long after the launch (s)'),
+    ]
+    arguments += [DeclareLaunchArgument(arg, default_value=default, description=text)
+                  for arg, (default, _, _, text) in ARGUMENTS.items()]
+    return LaunchDescription([*arguments, OpaqueFunction(function=_nodes)])

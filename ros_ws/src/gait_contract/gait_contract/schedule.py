@@ -1,0 +1,89 @@
+"""Which step plan is active at a stamp: step boundaries quantised to the control grid.
+
+The plant and the MPC run on one control clock of ``rate_hz`` (ticks ``k``, stamps
+``k / rate_hz`` s). Step boundaries from motion capture fall between ticks, so both nodes
+snap them to the nearest tick with the same rule and therefore agree on the active step:
+step ``i`` owns the ticks ``round(t_start * rate) <= k < round(t_end * rate)``. At the last
+step's end tick no step is active (the walk is over). A step always keeps at least one tick.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+from collections.abc import Iterable, Sequence
+
+from gait_contract.records import StepPlan
+
+__all__ = [
+    'active_plan',
+    'end_tick',
+    'quantise_plan',
+    'quantise_plans',
+    'step_ticks',
+    'tick',
+]
+
+
+def tick(t_s: float, rate_hz: float) -> int:
+    """The control tick nearest to ``t_s`` (s) on a grid of ``rate_hz`` (Hz).
+
+    Rounds half away from zero after removing float noise, so ``tick(k / r, r) == k``.
+    """
+    x = t_s * rate_hz
+    return math.floor(x + 0.5 + 1e-9) if x >= 0 else -math.floor(-x + 0.5 + 1e-9)
+
+
+def step_ticks(plan: StepPlan, rate_hz: float) -> tuple[int, int]:
+    """``(first tick, end tick)`` of ``plan``: the step owns ``first <= k < end``."""
+    k0 = tick(plan.t_start_s, rate_hz)
+    k1 = max(tick(plan.t_end_s, rate_hz), k0 + 1)
+    return k0, k1
+
+
+def quantise_plan(plan: StepPlan, rate_hz: float) -> StepPlan:
+    """``plan`` with start and duration snapped to the control grid (boundary values kept).
+
+    ``t_toe_off_s`` is snapped too and clipped into the quantised step.
+    """
+    k0, k1 = step_ticks(plan, rate_hz)
+    t0, t1 = k0 / rate_hz, k1 / rate_hz
+    toe = min(max(tick(plan.t_toe_off_s, rate_hz) / rate_hz, t0), t1)
+    return dataclasses.replace(plan, t_start_s=t0, duration_s=t1 - t0, t_toe_off_s=toe)
+
+
+def quantise_plans(plans: Iterable[StepPlan], rate_hz: float) -> tuple[StepPlan, ...]:
+    """All plans quantised and sorted by start time (one per index; the last one received wins)."""
+    by_index: dict[int, StepPlan] = {}
+    for plan in plans:
+        by_index[plan.index] = plan
+    out = [quantise_plan(p, rate_hz) for p in by_index.values()]
+    return tuple(sorted(out, key=lambda p: (p.t_start_s, p.index)))
+
+
+def active_plan(plans: Sequence[StepPlan], t_s: float, rate_hz: float) -> StepPlan | None:
+    """The quantised plan owning the tick of ``t_s``, or ``None`` before the first / after the last.
+
+    Args:
+        plans: step plans (raw or already quantised; any order).
+        t_s: stamp on the run clock (s).
+        rate_hz: control rate (Hz).
+
+    Returns:
+        The quantised ``StepPlan`` (times on the control grid), or ``None``. Where
+        quantised steps overlap, the one with the later start wins (a new step has begun).
+    """
+    k = tick(t_s, rate_hz)
+    found: StepPlan | None = None
+    for plan in plans:
+        k0, k1 = step_ticks(plan, rate_hz)
+        if k0 <= k < k1 and (found is None or plan.t_start_s > found.t_start_s):
+            found = plan
+    return None if found is None else quantise_plan(found, rate_hz)
+
+
+def end_tick(plans: Sequence[StepPlan], rate_hz: float) -> int | None:
+    """The end tick of the last step (the walk's final stamp is ``end_tick / rate_hz``)."""
+    if not plans:
+        return None
+    return max(step_ticks(p, rate_hz)[1] for p in plans)

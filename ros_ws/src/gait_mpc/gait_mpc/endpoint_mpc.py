@@ -1,0 +1,471 @@
+"""End-point NMPC of one walking step at a time (DESIGN section 6, seed chapter 5).
+
+``EndpointMpc(model, settings)`` builds the parametric NLP (``gait_mpc.ocp``) and its solver
+once; ``solve(t_s, x, plan)`` is the one entry point per control step (OCS2's ``run``): the
+shrinking horizon ends at the end of the active step, ``x`` is the measured state in that
+step's model coordinates, and the result carries the six model inputs to apply until the next
+control step, the predicted angles, and the solver's status, iterations, cost and wall time.
+
+Horizon: ``knots`` intervals, the first one control period long (the interval whose torque the
+plant applies), the rest sharing the remaining time of the step evenly, so the problem size
+never changes while the horizon shrinks (seed section 5.7: ``P = C = N - k``).
+
+A failed solve never raises: the last plan is shifted to the current time (or the last torque
+held) and the failure counted; ``SolveResult.held`` says so.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gait_contract.joints import (
+    N_COORDINATES,
+    N_INPUTS,
+    Stance,
+    inputs_from_torques,
+    torques_from_inputs,
+)
+from gait_contract.layouts import SolveStatus
+from gait_contract.records import StepPlan
+from gait_mpc.ocp import N_ACTUATED, EndpointOcp
+from gait_mpc.settings import MpcSettings
+
+__all__ = ['EndpointMpc', 'ReferenceFn', 'SolveResult', 'clearance_profile']
+
+ReferenceFn = Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]
+"""``ref(times_s (k,), plan) -> z (k, 5)``: a trajectory to track, model coordinates of the
+plan's stance leg, at absolute run-clock times."""
+
+_IPOPT_OK = {'Solve_Succeeded'}
+_IPOPT_ACCEPTABLE = {'Solved_To_Acceptable_Level', 'Maximum_Iterations_Exceeded',
+                     'Maximum_CpuTime_Exceeded', 'Maximum_WallTime_Exceeded',
+                     'Search_Direction_Becomes_Too_Small'}
+_LIMITED = {'SOLVER_RET_LIMITED'}
+_FEASIBILITY_TOL = 1e-4
+
+
+@dataclass(frozen=True)
+class SolveResult:
+    """The outcome of one ``EndpointMpc.solve``.
+
+    ``w`` holds the six model inputs ``[u1, u2, q1, q2, P1, P2]`` (N·m, ``P2 = 0``) to apply
+    from ``stamp_s`` to the next control step; ``prediction`` the predicted angles (rad,
+    model coordinates, order ``COORDINATES``) at ``prediction_times_s`` (absolute s), the
+    first row being the measured state.
+    """
+
+    stamp_s: float
+    step_index: int
+    stance: Stance
+    success: bool
+    status: int
+    """``gait_contract.layouts.SolveStatus`` code."""
+    iterations: int
+    solve_time_s: float
+    """Wall time of the whole ``solve`` call (s)."""
+    cpu_time_s: float
+    cost: float
+    w: NDArray[np.float64]
+    prediction_times_s: NDArray[np.float64]
+    prediction: NDArray[np.float64]
+    prediction_rates: NDArray[np.float64]
+    horizon: int
+    """Knots of the horizon (fixed), 0 when no solve was needed (the step is over)."""
+    remaining_s: float
+    """Time left in the step (s)."""
+    held: bool = False
+    """True when the solver failed and the last plan was shifted or the torque held."""
+    late: bool = False
+    """True when the wall time exceeded the deadline."""
+    max_violation: float = 0.0
+    """Largest constraint violation of the returned plan (solver units: rad, N·m, m)."""
+    solver_status: str = ''
+    """The solver's own return status text."""
+    torques_plan: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 5)))
+    """Planned actuated inputs ``[u1, u2, q1, q2, P1]`` per interval (N·m), shape (N, 5)."""
+
+    @property
+    def anatomical_torques(self) -> NDArray[np.float64]:
+        """``w`` in anatomical order ``TORQUES`` (N·m)."""
+        return torques_from_inputs(self.w, self.stance)
+
+
+def clearance_profile(s: NDArray[np.float64], *, y0: float, yT: float, height_m: float,
+                      start: float, end: float) -> NDArray[np.float64]:
+    """Lowest allowed swing-ankle height (m) at step fractions ``s`` (0..1).
+
+    A ground line from ``y0`` (s = 0) to ``yT`` (s = 1) plus a lift
+    ``height_m * sin^2(pi (s - start) / (end - start))`` between ``start`` and ``end``; it is
+    relaxed to the ground line before heel strike.
+    """
+    s = np.clip(np.asarray(s, dtype=float), 0.0, 1.0)
+    base = (1.0 - s) * y0 + s * yT
+    u = np.clip((s - start) / (end - start), 0.0, 1.0)
+    return base + height_m * np.sin(np.pi * u) ** 2
+
+
+class EndpointMpc:
+    """The end-point NMPC: problem and solver built once, ``solve`` per control step.
+
+    Args:
+        model: a ``gait_model.BipedModel`` (uses ``f_inverse``, ``f_swing_ankle``,
+            ``f_input_matrix``).
+        settings: weights, bounds, horizon and solver.
+        reference: optional tracking trajectory (``ReferenceFn``); used when
+            ``settings.w_tracking > 0``. Without it the analytic ballistic reference of each
+            step is built (``gait_reference``) when ``tracking_reference='ballistic'``.
+    """
+
+    def __init__(self, model: Any, settings: MpcSettings,
+                 reference: ReferenceFn | None = None) -> None:
+        self.model = model
+        self.settings = settings
+        self.ocp = EndpointOcp(model, settings)
+        self.reference = reference
+        self._f_sw = model.f_swing_ankle
+        self._f_inv = model.f_inverse
+        lo, hi = settings.torque_bounds()
+        self._tau_lo = np.array(lo)
+        self._tau_hi = np.array(hi)
+        self.solves = 0
+        self.failures = 0
+        self.deadline_misses = 0
+        self._ballistic: dict[int, Any] = {}
+        self.reset()
+
+    # -- state carried between solves -------------------------------------------------
+    def reset(self) -> None:
+        """Forget the warm starts, the prepared steps and the previous torque (a new walk)."""
+        self._nominal: dict[int, dict[str, Any]] = {}
+        self._prev: dict[str, Any] | None = None
+        self._w_prev: NDArray[np.float64] | None = None
+        self._stance: Stance | None = None
+        self._step: int | None = None
+        self._y_start = 0.0
+        self._x_start: NDArray[np.float64] | None = None
+
+    def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
+        """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
+
+        The first solve of a step otherwise starts cold (many more iterations). Calling this
+        for every step before the walk (with the nominal start state, e.g.
+        ``gait_mpc.targets.nominal_start_state``) moves that work out of the control loop;
+        it uses only the plan and does not count as a solve.
+        """
+        saved = (self._prev, self._w_prev, self._stance, self._step, self._y_start,
+                 self._x_start, self.solves, self.failures, self.deadline_misses)
+        self._prev, self._w_prev, self._stance, self._step = None, None, None, None
+        nominal = self._nominal.pop(plan.index, None)
+        try:
+            result = self.solve(plan.t_start_s, x_start, plan)
+            if not result.held and self._prev is not None:
+                self._nominal[plan.index] = self._prev
+            elif nominal is not None:
+                self._nominal[plan.index] = nominal
+        finally:
+            (self._prev, self._w_prev, self._stance, self._step, self._y_start,
+             self._x_start, self.solves, self.failures, self.deadline_misses) = saved
+        return result
+
+    def _carry_previous_torque(self, plan: StepPlan) -> None:
+        if self._w_prev is not None and self._stance is not None and \
+                Stance(plan.stance) != self._stance:
+            tau = torques_from_inputs(self._w_prev, self._stance)
+            self._w_prev = inputs_from_torques(tau, plan.stance)
+            self._w_prev[5] = 0.0
+
+    # -- one solve -----------------------------------------------------------------------
+    def solve(self, t_s: float, x: NDArray[np.float64], plan: StepPlan) -> SolveResult:
+        """One control step: plan to the end of ``plan`` from the measured state ``x``.
+
+        Args:
+            t_s: current stamp on the run clock (s); the step ends at ``plan.t_end_s``.
+            x: measured state ``[z, dz]`` (rad, rad/s), shape (10,), model coordinates of
+                ``plan.stance``.
+            plan: the active step (quantised to the control grid by the caller).
+
+        Returns:
+            A ``SolveResult``; never raises on solver failure.
+        """
+        t_wall = time.perf_counter()
+        t_cpu = time.process_time()
+        s = self.settings
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size != 2 * N_COORDINATES:
+            raise ValueError(f'state must have 10 values [z, dz], got {x.size}')
+        if not np.all(np.isfinite(x)):
+            self.solves += 1
+            self.failures += 1
+            return self._hold(t_s, np.nan_to_num(x), plan, (t_wall, time.process_time()),
+                              plan.t_end_s - t_s, status=SolveStatus.FAILED,
+                              status_text='non-finite state')
+        new_step = plan.index != self._step
+        if new_step:
+            self._carry_previous_torque(plan)
+            self._prev = self._nominal.get(plan.index)
+            self._step = plan.index
+            self._stance = Stance(plan.stance)
+            self._x_start = x.copy()
+            self._y_start = float(self._f_sw(x[:N_COORDINATES])[1])
+        remaining = plan.t_end_s - t_s
+        n = s.knots
+        if remaining <= 1e-9:
+            return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining,
+                              status=SolveStatus.SUCCESS, count=False)
+
+        h = self._grid(remaining)
+        tau = np.cumsum(h)
+        ocp = self.ocp
+        w_prev5 = np.zeros(N_ACTUATED) if self._w_prev is None else self._w_prev[:N_ACTUATED]
+        rate_scale = np.empty(n)
+        rate_scale[0] = 0.0 if self._w_prev is None else 1.0 / s.period_s
+        rate_scale[1:] = 1.0 / np.maximum(h[:-1], s.period_s)
+        mask = np.zeros(N_COORDINATES)
+        ref = np.zeros((n, N_COORDINATES))
+        tracked = s.tracked
+        if tracked:
+            reference = self._reference_for(plan)
+            if reference is not None:
+                mask[list(tracked)] = 1.0
+                ref = np.asarray(reference(t_s + tau, plan), dtype=float).reshape(n, -1)
+        weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle,
+                            s.w_terminal_rate, s.w_tracking])
+        p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
+                              w_prev=w_prev5, weights=weights, mask=mask, ref=ref,
+                              consts=ocp.consts)
+        lbg, ubg = self._bounds(t_s, tau, x, plan)
+        x_init, lam_g, lam_x = self._initial_guess(t_s, tau, h, x, plan)
+        lbx, ubx = ocp.var_bounds(x, w_prev5)
+        args: dict[str, Any] = {'x0': x_init, 'p': p, 'lbg': lbg, 'ubg': ubg, 'lbx': lbx,
+                                'ubx': ubx}
+        if lam_g is not None and s.solver != 'fatrop':
+            args['lam_g0'] = lam_g
+            args['lam_x0'] = lam_x
+        warm = lam_g is not None or (s.solver == 'fatrop' and self._prev is not None
+                                     and s.warm_start != 'none')
+        solver = ocp.warm_solver if warm else ocp.solver
+        try:
+            sol = solver(**args)
+            stats = solver.stats()
+            ok_numeric = True
+        except RuntimeError:
+            sol, stats, ok_numeric = None, {'return_status': 'exception'}, False
+        self.solves += 1
+        status_text = str(stats.get('return_status', ''))
+        unified = str(stats.get('unified_return_status', ''))
+        if status_text.lstrip('-').isdigit():
+            status_text = unified
+        iterations = int(stats.get('iter_count', 0))
+        if ok_numeric and sol is not None:
+            v = np.array(sol['x']).reshape(-1)
+            g = np.array(sol['g']).reshape(-1)
+            violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+            finite = bool(np.all(np.isfinite(v)))
+        else:
+            v, violation, finite = None, math.inf, False
+        success = finite and (bool(stats.get('success', False)) or status_text in _IPOPT_OK)
+        usable = finite and violation <= _FEASIBILITY_TOL and (
+            success or status_text in _IPOPT_ACCEPTABLE or unified in _LIMITED
+            or s.solver == 'sqp_rti')
+        if not usable or v is None or sol is None:
+            self.failures += 1
+            return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining,
+                              status=SolveStatus.FAILED,
+                              iterations=iterations, status_text=status_text,
+                              violation=violation)
+        _, zk, dzk, _ = ocp.layout.unpack(v, ocp.torque_scale)
+        torques = np.array(ocp.f_torques(v, p))
+        w6 = np.zeros(N_INPUTS)
+        w6[:N_ACTUATED] = torques[0]
+        self._prev = {'t': t_s, 'tau': tau.copy(), 'v': v.copy(), 'torques': torques,
+                      'lam_g': np.array(sol['lam_g']).reshape(-1),
+                      'lam_x': np.array(sol['lam_x']).reshape(-1), 'x': x.copy()}
+        self._w_prev = w6.copy()
+        elapsed = time.perf_counter() - t_wall
+        late = elapsed > s.deadline
+        if late:
+            self.deadline_misses += 1
+        if success and not late:
+            status = SolveStatus.SUCCESS
+        elif success:
+            status = SolveStatus.LATE
+        else:
+            status = SolveStatus.ACCEPTABLE
+        times = np.concatenate([[t_s], t_s + tau])
+        return SolveResult(
+            stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance), success=success,
+            status=status, iterations=iterations, solve_time_s=elapsed,
+            cpu_time_s=time.process_time() - t_cpu, cost=float(sol['f']), w=w6,
+            prediction_times_s=times, prediction=zk, prediction_rates=dzk, horizon=n,
+            remaining_s=remaining, late=late, max_violation=violation,
+            solver_status=status_text, torques_plan=torques)
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _grid(self, remaining: float) -> NDArray[np.float64]:
+        n = self.settings.knots
+        h0 = min(self.settings.period_s, remaining)
+        if n == 1:
+            return np.array([remaining])
+        rest = max(remaining - h0, 0.0) / (n - 1)
+        return np.concatenate([[h0], np.full(n - 1, rest)])
+
+    def _bounds(self, t_s: float, tau: NDArray, x: NDArray,
+                plan: StepPlan) -> tuple[NDArray, NDArray]:
+        s = self.settings
+        zs = [plan.z0, plan.zT, x[:N_COORDINATES]]
+        if self._x_start is not None:
+            zs.append(self._x_start[:N_COORDINATES])
+        knee = [z[1] - z[3] for z in zs] + [z[2] - z[4] for z in zs]
+        hip = [z[1] - z[0] for z in zs] + [z[2] - z[0] for z in zs]
+        tol = s.range_tolerance_rad
+        knee_rng = (min(s.knee_flexion_min_rad, min(knee) - tol),
+                    max(s.knee_flexion_max_rad, max(knee) + tol))
+        hip_rng = (min(s.hip_flexion_min_rad, min(hip) - tol),
+                   max(s.hip_flexion_max_rad, max(hip) + tol))
+        y_plan0 = float(self._f_sw(plan.z0)[1])
+        y_planT = float(self._f_sw(plan.zT)[1])
+        y0 = min(0.0, y_plan0, self._y_start) - s.ground_tolerance_m
+        yT = min(0.0, y_planT) - s.ground_tolerance_m
+        frac = (t_s + tau - plan.t_start_s) / plan.duration_s
+        toe = (plan.t_toe_off_s - plan.t_start_s) / plan.duration_s
+        start = s.clearance_start
+        ceiling = None
+        if s.toe_off_hold and 0.0 < toe < s.clearance_end:
+            start = max(start, toe)
+            y_now = float(self._f_sw(x[:N_COORDINATES])[1])
+            ceiling = np.where(frac < toe, max(y0, y_now) + 2 * s.ground_tolerance_m, np.inf)
+        ground = clearance_profile(frac, y0=y0, yT=yT, height_m=s.clearance_m,
+                                   start=start, end=s.clearance_end)
+        y_now = float(self._f_sw(x[:N_COORDINATES])[1])
+        ground[0] = min(ground[0], y_now - s.ground_tolerance_m)
+        return self.ocp.bounds(torque_lo=self._tau_lo, torque_hi=self._tau_hi, knee=knee_rng,
+                               hip=hip_rng, ground=ground, ceiling=ceiling)
+
+    def _initial_guess(self, t_s: float, tau: NDArray, h: NDArray, x: NDArray,
+                       plan: StepPlan) -> tuple[NDArray, NDArray | None, NDArray | None]:
+        prev = self._prev
+        mode = self.settings.warm_start
+        if mode != 'none' and prev is not None:
+            v = self._shifted(prev, t_s, tau, h, x)
+            if mode == 'primal_dual':
+                return v, prev['lam_g'], prev['lam_x']
+            return v, None, None
+        a = _hermite_accelerations(x, plan.zT, plan.dzT, tau, h)
+        return self._rollout(a, h, x), None, None
+
+    def _rollout(self, a: NDArray, h: NDArray, x: NDArray) -> NDArray[np.float64]:
+        """Decision vector of accelerations ``a`` integrated from ``x`` (dynamics hold)."""
+        ocp = self.ocp
+        n = len(h)
+        z = np.empty((n + 1, N_COORDINATES))
+        dz = np.empty_like(z)
+        z[0], dz[0] = x[:N_COORDINATES], x[N_COORDINATES:]
+        for k in range(n):
+            z[k + 1] = z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k]
+            dz[k + 1] = dz[k] + h[k] * a[k]
+        w = np.empty((n + 1, N_ACTUATED))
+        w[0] = np.zeros(N_ACTUATED) if self._w_prev is None else self._w_prev[:N_ACTUATED]
+        for k in range(n):
+            q = np.array(self._f_inv(z[k], dz[k], a[k])).reshape(-1)
+            w[k + 1] = ocp.cinv @ q
+        return ocp.layout.pack(a, z, dz, w, ocp.torque_scale)
+
+    def _shifted(self, prev: dict[str, Any], t_s: float, tau: NDArray, h: NDArray,
+                 x: NDArray) -> NDArray[np.float64]:
+        """Previous plan resampled at the new knots, re-integrated from the measured state."""
+        a_p, _, _, _ = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
+        t_knots_prev = prev['t'] + np.concatenate([[0.0], prev['tau']])
+        t_mid = t_s + np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
+        idx = np.clip(np.searchsorted(t_knots_prev, t_mid, side='right') - 1, 0,
+                      len(a_p) - 1)
+        return self._rollout(a_p[idx], h, x)
+
+    def _reference_for(self, plan: StepPlan) -> ReferenceFn | None:
+        kind = self.settings.tracking_reference
+        if kind == 'mocap' or (kind != 'linear' and self.reference is not None):
+            return self.reference
+        if kind == 'linear':
+            return _linear_reference
+        if plan.index not in self._ballistic:
+            self._ballistic[plan.index] = _ballistic_reference(self.model, plan)
+        return self._ballistic[plan.index]
+
+    def _hold(self, t_s: float, x: NDArray, plan: StepPlan, t0: tuple[float, float],
+              remaining: float,
+              *, status: int, iterations: int = 0, status_text: str = '',
+              violation: float = 0.0, count: bool = True) -> SolveResult:
+        """Shift the last plan to ``t_s`` (or hold the last torque); never raises."""
+        w6 = np.zeros(N_INPUTS)
+        prev = self._prev
+        if prev is not None:
+            t_knots = prev['t'] + np.concatenate([[0.0], prev['tau'][:-1]])
+            k = int(np.clip(np.searchsorted(t_knots, t_s, side='right') - 1, 0,
+                            len(t_knots) - 1))
+            w6[:N_ACTUATED] = prev['torques'][k]
+        elif self._w_prev is not None:
+            w6[:N_ACTUATED] = self._w_prev[:N_ACTUATED]
+        held = status == SolveStatus.FAILED
+        if held:
+            self._w_prev = w6.copy()
+        elapsed = time.perf_counter() - t0[0]
+        late = count and elapsed > self.settings.deadline
+        if late:
+            self.deadline_misses += 1
+        zeros = np.zeros((1, N_COORDINATES))
+        return SolveResult(
+            stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance),
+            success=not held, status=status, iterations=iterations, solve_time_s=elapsed,
+            cpu_time_s=time.process_time() - t0[1], cost=math.nan, w=w6,
+            prediction_times_s=np.array([t_s]),
+            prediction=x[None, :N_COORDINATES] + zeros,
+            prediction_rates=x[None, N_COORDINATES:] + zeros,
+            horizon=self.settings.knots if count else 0, remaining_s=remaining, held=held,
+            late=late, max_violation=violation, solver_status=status_text)
+
+
+def _hermite_accelerations(x: NDArray, zT: NDArray, dzT: NDArray, tau: NDArray,
+                           h: NDArray) -> NDArray[np.float64]:
+    """Cold-start guess: accelerations (N, 5) of a cubic Hermite, sampled mid-interval.
+
+    The cubic runs from ``x`` to ``(zT, dzT)`` over ``tau[-1]``.
+    """
+    T = float(tau[-1])
+    z0, dz0 = x[:N_COORDINATES], x[N_COORDINATES:]
+    zT = np.asarray(zT, dtype=float)
+    dzT = np.asarray(dzT, dtype=float)
+    # z(t) = z0 + dz0 t + c2 t^2 + c3 t^3
+    c2 = (3 * (zT - z0) - (2 * dz0 + dzT) * T) / T ** 2
+    c3 = (-2 * (zT - z0) + (dz0 + dzT) * T) / T ** 3
+    t_mid = np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
+    return 2 * c2[None, :] + 6 * c3[None, :] * t_mid[:, None]
+
+
+def _linear_reference(times_s: NDArray[np.float64], plan: StepPlan) -> NDArray[np.float64]:
+    """Straight line in posture space from ``plan.z0`` to ``plan.zT`` (boundary values only)."""
+    s = np.clip((np.asarray(times_s, dtype=float) - plan.t_start_s) / plan.duration_s, 0.0, 1.0)
+    return (1.0 - s)[:, None] * plan.z0[None, :] + s[:, None] * plan.zT[None, :]
+
+
+def _ballistic_reference(model: Any, plan: StepPlan) -> ReferenceFn | None:
+    """The analytic ballistic step of ``plan`` (seed section 4.6) as a reference, if available."""
+    try:
+        from gait_model.dynamics import linearisation
+        from gait_reference.boundary_value import ballistic_step
+    except ImportError:
+        return None
+    B1, A = linearisation(model.params)
+    step = ballistic_step(B1, A, plan.z0, plan.zT, plan.duration_s, model.params.g)
+
+    def ref(times_s: NDArray[np.float64], _plan: StepPlan) -> NDArray[np.float64]:
+        t = np.clip(np.asarray(times_s, dtype=float) - plan.t_start_s, 0.0, plan.duration_s)
+        z, _ = step.evaluate(t)
+        return np.asarray(z, dtype=float)
+
+    return ref

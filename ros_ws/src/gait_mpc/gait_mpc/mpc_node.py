@@ -1,0 +1,223 @@
+"""The MPC node: one end-point NMPC solve per plant state (the plant's timer is the clock).
+
+Subscribes ``/gait/step_plan`` (latched; every plan kept) and ``/plant/segment_angles``. For
+each plant state it finds the active step (``gait_contract.schedule``, the same rule as the
+plant), maps the anatomical angles and rates to that step's model coordinates, solves
+(``EndpointMpc``) and publishes:
+
+* ``/mpc/torque_command``: six torques (N·m), layout ``TORQUE_COMMAND`` (anatomical order);
+* ``/mpc/prediction``: rows = horizon knots, columns ``PREDICTION_COLUMNS`` (t in s, then the
+  predicted segment angles in rad, anatomical order);
+* ``/mpc/diagnostics``: one ``MPC_DIAGNOSTICS`` row (stamp, solve ms, iterations, status,
+  cost, horizon, step index, solves, failures, deadline misses);
+* ``/diagnostics``: the same as a ``DiagnosticRecord`` (level 0 OK, 1 WARN for acceptable or
+  late solves, 2 ERROR for a failed solve whose last plan was held).
+
+A second state with the same stamp gets the last command again without a new solve. After
+the last step's end nothing is published. ``mode='tracking'`` additionally tracks the capture
+frames of ``mocap_file`` (clearly not predictive); ``mode='predictive'`` (default) uses only
+the plans' boundary values, durations and the subject's anthropometrics.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gait_contract.errors import GaitInputError
+from gait_contract.joints import (
+    SEGMENTS,
+    coordinates_from_segments,
+    segments_from_coordinates,
+    torques_from_inputs,
+)
+from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND, SolveStatus
+from gait_contract.node_api import NodeContext
+from gait_contract.records import DiagnosticRecord, MultiArrayRecord, StepPlan
+from gait_contract.schedule import active_plan, quantise_plans, tick
+from gait_contract.topics import (
+    DIAGNOSTICS,
+    MPC_PREDICTION,
+    MPC_TORQUE_COMMAND,
+    PLANT_SEGMENT_ANGLES,
+    STEP_PLAN,
+)
+from gait_contract.topics import MPC_DIAGNOSTICS as MPC_DIAGNOSTICS_TOPIC
+from gait_model.config import ModelConfig
+from gait_mpc.endpoint_mpc import EndpointMpc, ReferenceFn, SolveResult
+from gait_mpc.settings import MpcSettings
+from gait_mpc.targets import nominal_start_state, terminal_target
+
+__all__ = ['MpcNode', 'mocap_reference']
+
+_LEVEL = {SolveStatus.SUCCESS: 0, SolveStatus.ACCEPTABLE: 1, SolveStatus.LATE: 1,
+          SolveStatus.FAILED: 2}
+_STATUS_TEXT = {SolveStatus.SUCCESS: 'solved', SolveStatus.ACCEPTABLE: 'acceptable',
+                SolveStatus.LATE: 'solved late', SolveStatus.FAILED: 'failed, plan held'}
+
+
+def mocap_reference(mocap_file: str, *, steps: int, first_step: int, thigh_length_m: float,
+                    shin_length_m: float, unit: str = '') -> ReferenceFn:
+    """TRACKING MODE ONLY: the captured segment angles of ``mocap_file`` as a reference.
+
+    Times are on the run clock of ``gait_mocap.playback.load_schedule`` (step ``first_step``
+    starts at 0); the angles are linearly interpolated and put in the model coordinates of
+    the plan's stance leg.
+    """
+    from gait_mocap.playback import load_schedule
+
+    kin, _, schedule = load_schedule(mocap_file, steps=steps or None, first_step=first_step,
+                                     thigh_length_m=thigh_length_m,
+                                     shin_length_m=shin_length_m, unit=unit or None)
+    t_file = np.asarray(kin.times_s) - schedule.t0_s
+    angles = np.asarray(kin.angles)
+
+    def ref(times_s: np.ndarray, plan: StepPlan) -> np.ndarray:
+        t = np.asarray(times_s, dtype=float)
+        theta = np.stack([np.interp(t, t_file, angles[:, j]) for j in range(len(SEGMENTS))],
+                         axis=-1)
+        return coordinates_from_segments(theta, plan.stance)
+
+    return ref
+
+
+class MpcNode:
+    """ROS-free MPC node (``gait_contract.node_api``).
+
+    Attributes:
+        mpc: the controller core (its ``solves``, ``failures``, ``deadline_misses`` count).
+        results: the last solve result.
+        bad_messages: malformed inputs ignored.
+    """
+
+    NAME: ClassVar[str] = 'mpc'
+    PARAMETERS: ClassVar[Mapping[str, Any]] = {
+        **ModelConfig.PARAMETERS, **MpcSettings.PARAMETERS,
+        'mocap_file': '', 'steps': 2, 'first_step': 0, 'unit': '',
+    }
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self._ctx = ctx
+        self.settings = MpcSettings.from_parameters(ctx.parameter)
+        config = ModelConfig.from_parameters(ctx.parameter)
+        model = config.build()
+        reference = None
+        if self.settings.mode == 'tracking':
+            params = config.parameters()
+            try:
+                reference = mocap_reference(
+                    str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
+                    first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
+                    shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
+            except GaitInputError as err:
+                ctx.log('error', f'tracking mode without a mocap reference: {err}')
+            ctx.log('info', 'mode=tracking: the MPC tracks the captured frames (not predictive)')
+        self.mpc = EndpointMpc(model, self.settings, reference=reference)
+        self.rate_hz = self.settings.rate_hz
+        self._plans: dict[int, StepPlan] = {}
+        self._qplans: tuple[StepPlan, ...] = ()
+        self._last: tuple[int, np.ndarray] | None = None
+        self._prepared: set[int] = set()
+        self._warned: set[str] = set()
+        self.result: SolveResult | None = None
+        self.bad_messages = 0
+        self._pub_torque = ctx.create_publisher(MPC_TORQUE_COMMAND)
+        self._pub_prediction = ctx.create_publisher(MPC_PREDICTION)
+        self._pub_diag = ctx.create_publisher(MPC_DIAGNOSTICS_TOPIC)
+        self._pub_ros_diag = ctx.create_publisher(DIAGNOSTICS)
+        ctx.create_subscription(STEP_PLAN, self._on_plan)
+        ctx.create_subscription(PLANT_SEGMENT_ANGLES, self._on_state)
+
+    def _warn_once(self, key: str, message: str) -> None:
+        self.bad_messages += 1
+        if key not in self._warned:
+            self._warned.add(key)
+            self._ctx.log('warn', message)
+
+    def _on_plan(self, record: Any) -> None:
+        try:
+            plan = StepPlan.from_array(record.data)
+        except (ValueError, AttributeError, TypeError) as err:
+            self._warn_once('plan', f'ignoring a malformed step plan: {err}')
+            return
+        if not (np.all(np.isfinite(plan.to_array())) and plan.duration_s > 0):
+            self._warn_once('plan', f'ignoring step plan {plan.index}: non-finite values')
+            return
+        self._plans[plan.index] = plan
+        self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
+
+    def _target(self, plan: StepPlan) -> StepPlan:
+        later = [p for p in self._qplans if p.t_start_s > plan.t_start_s]
+        nxt = min(later, key=lambda p: p.t_start_s) if later else None
+        return terminal_target(plan, nxt, self.settings.landing, self.mpc.model)
+
+    def _prepare_all(self) -> None:
+        """Warm starts of every known step (``EndpointMpc.prepare``), once, off the clock."""
+        previous = None
+        for plan in self._qplans:
+            target = self._target(plan)
+            if plan.index not in self._prepared:
+                self.mpc.prepare(target, nominal_start_state(target, previous))
+                self._prepared.add(plan.index)
+            previous = target
+
+    def _state_vector(self, record: Any) -> tuple[np.ndarray, np.ndarray] | None:
+        try:
+            names = tuple(record.names)
+            pos = np.asarray(record.position, dtype=float)
+            vel = np.asarray(record.velocity, dtype=float)
+            order = [names.index(n) for n in SEGMENTS]
+        except (AttributeError, TypeError, ValueError) as err:
+            self._warn_once('state', f'ignoring a plant state without the segments: {err}')
+            return None
+        if pos.size != len(names) or vel.size != len(names):
+            self._warn_once('state', 'ignoring a plant state without positions and velocities')
+            return None
+        theta, omega = pos[order], vel[order]
+        if not (np.all(np.isfinite(theta)) and np.all(np.isfinite(omega))):
+            self._warn_once('state', 'ignoring a non-finite plant state')
+            return None
+        return theta, omega
+
+    def _on_state(self, record: Any) -> None:
+        t = float(record.stamp_s)
+        plan = active_plan(self._qplans, t, self.rate_hz)
+        if plan is None:
+            return
+        k = tick(t, self.rate_hz)
+        if self._last is not None and self._last[0] == k:
+            self._pub_torque.publish(MultiArrayRecord.flat(TORQUE_COMMAND, self._last[1]))
+            return
+        state = self._state_vector(record)
+        if state is None:
+            return
+        theta, omega = state
+        x = np.concatenate([coordinates_from_segments(theta, plan.stance),
+                            coordinates_from_segments(omega, plan.stance)])
+        if self.settings.presolve and any(p.index not in self._prepared for p in self._qplans):
+            self._prepare_all()
+        target = self._target(plan)
+        result = self.mpc.solve(t, x, target)
+        self.result = result
+        tau = torques_from_inputs(result.w, plan.stance)
+        self._last = (k, tau)
+        self._pub_torque.publish(MultiArrayRecord.flat(TORQUE_COMMAND, tau))
+        rows = np.column_stack([result.prediction_times_s,
+                                segments_from_coordinates(result.prediction, plan.stance)])
+        self._pub_prediction.publish(MultiArrayRecord.table('knot', PREDICTION_COLUMNS, rows))
+        m = self.mpc
+        diag = [t, 1e3 * result.solve_time_s, result.iterations, result.status, result.cost,
+                result.horizon, plan.index, m.solves, m.failures, m.deadline_misses]
+        self._pub_diag.publish(MultiArrayRecord.flat(MPC_DIAGNOSTICS, diag))
+        values = tuple((name, repr(float(v))) for name, v in
+                       zip(MPC_DIAGNOSTICS.fields, diag, strict=True))
+        self._pub_ros_diag.publish(DiagnosticRecord(
+            stamp_s=t, name='mpc', level=_LEVEL.get(result.status, 2),
+            message=f'{_STATUS_TEXT.get(result.status, "unknown")} '
+                    f'({result.solver_status or "no solve"})',
+            hardware_id='gait_mpc', values=values + (('solver', self.settings.solver),)))
+
+    def close(self) -> None:
+        """Nothing to release (idempotent)."""

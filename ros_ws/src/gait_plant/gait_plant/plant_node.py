@@ -1,0 +1,196 @@
+"""The plant node: integrates the model under the MPC's torques and publishes its state.
+
+Subscribes ``/gait/step_plan`` (latched; every plan kept) and ``/mpc/torque_command`` (six
+anatomical torques, order ``TORQUES``, mapped to model inputs with the active step's stance).
+When the plans arrive it starts at the first step's start posture and publishes that state at
+the step's start; then a timer at ``plant.rate_hz`` integrates the last control interval with
+the last command held (zero-order hold) and publishes ``/plant/segment_angles`` (JointState:
+names ``SEGMENTS``, position rad, velocity rad/s, effort = applied generalised torques ``Q`` in
+N·m, anatomical order) and ``/plant/markers`` (stick figure, world REP-103: model x -> world
+x, model y -> world z, right leg at y = -0.1 m, left at +0.1 m). At a step boundary (ticks
+from ``gait_contract.schedule``, the rule the MPC uses too) the stance leg swaps. After the
+last step's end state the node stops publishing. A malformed message is logged once and
+counted; the node never raises on bad input.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from typing import Any, ClassVar
+
+import numpy as np
+
+from gait_contract.joints import SEGMENTS, TORQUES, inputs_from_torques
+from gait_contract.layouts import TORQUE_COMMAND
+from gait_contract.node_api import NodeContext
+from gait_contract.records import (
+    JointStateRecord,
+    LineStrip,
+    MarkerArrayRecord,
+    StepPlan,
+)
+from gait_contract.schedule import active_plan, quantise_plans, tick
+from gait_contract.topics import MPC_TORQUE_COMMAND, PLANT_MARKERS, PLANT_SEGMENT_ANGLES, STEP_PLAN
+from gait_model.config import ModelConfig
+from gait_plant.plant import Plant, PlantSettings
+
+__all__ = ['LEG_OFFSET_M', 'PlantNode', 'stick_figure']
+
+LEG_OFFSET_M = 0.1
+"""Lateral offset of each leg's drawing from the midline (m)."""
+
+_RGBA = {'right': (0.85, 0.25, 0.2, 1.0), 'left': (0.2, 0.4, 0.9, 1.0),
+         'trunk': (0.5, 0.5, 0.5, 1.0)}
+
+
+def stick_figure(points: Mapping[str, np.ndarray], stance_is_right: bool,
+                 stamp_s: float, namespace: str = 'plant') -> MarkerArrayRecord:
+    """Trunk and both legs as line strips in the world frame (REP-103, m).
+
+    Args:
+        points: ``gait_model.JOINT_POINTS`` -> model-plane point (2,) (x forward, y up).
+        stance_is_right: the stance leg is the right one.
+        stamp_s: stamp (s).
+        namespace: marker namespace.
+    """
+    def world(p: np.ndarray, lateral: float) -> list[float]:
+        return [float(p[0]), lateral, float(p[1])]
+
+    stance = ['hip', 'stance_knee', 'stance_ankle']
+    swing = ['hip', 'swing_knee', 'swing_ankle']
+    right, left = (stance, swing) if stance_is_right else (swing, stance)
+    strips = (
+        LineStrip(namespace, 0, [world(points['hip'], 0.0), world(points['trunk_top'], 0.0)],
+                  _RGBA['trunk']),
+        LineStrip(namespace, 1, [world(points['hip'], -LEG_OFFSET_M),
+                                 world(points['hip'], LEG_OFFSET_M)], _RGBA['trunk']),
+        LineStrip(namespace, 2, [world(points[n], -LEG_OFFSET_M) for n in right],
+                  _RGBA['right']),
+        LineStrip(namespace, 3, [world(points[n], LEG_OFFSET_M) for n in left], _RGBA['left']),
+    )
+    return MarkerArrayRecord(stamp_s=float(stamp_s), strips=strips)
+
+
+class PlantNode:
+    """ROS-free plant node (``gait_contract.node_api``).
+
+    Attributes:
+        rate_hz: control rate (Hz).
+        plant: the integrating core.
+        published: state messages sent.
+        missed_commands: control intervals integrated without a fresh command (held).
+        bad_messages: malformed inputs ignored.
+        finished: the last step's end state has been published.
+    """
+
+    NAME: ClassVar[str] = 'plant'
+    PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS,
+                                               **PlantSettings.PARAMETERS}
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self._ctx = ctx
+        self.settings = PlantSettings.from_parameters(ctx.parameter)
+        self.rate_hz = self.settings.rate_hz
+        model = ModelConfig.from_parameters(ctx.parameter).build()
+        self.plant = Plant(model, self.settings)
+        self._plans: dict[int, StepPlan] = {}
+        self._qplans: tuple[StepPlan, ...] = ()
+        self._current: StepPlan | None = None
+        self._tau = np.zeros(len(TORQUES))
+        self._tau_stamp: float | None = None
+        self._warned: set[str] = set()
+        self.started = False
+        self.finished = False
+        self.published = 0
+        self.missed_commands = 0
+        self.bad_messages = 0
+        self._pub_state = ctx.create_publisher(PLANT_SEGMENT_ANGLES)
+        self._pub_markers = ctx.create_publisher(PLANT_MARKERS)
+        ctx.create_subscription(STEP_PLAN, self._on_plan)
+        ctx.create_subscription(MPC_TORQUE_COMMAND, self._on_command)
+        ctx.create_timer(self.settings.period_s, self._on_timer)
+
+    # -- callbacks ---------------------------------------------------------------------
+    def _warn_once(self, key: str, message: str) -> None:
+        self.bad_messages += 1
+        if key not in self._warned:
+            self._warned.add(key)
+            self._ctx.log('warn', message)
+
+    def _on_plan(self, record: Any) -> None:
+        try:
+            plan = StepPlan.from_array(record.data)
+        except (ValueError, AttributeError, TypeError) as err:
+            self._warn_once('plan', f'ignoring a malformed step plan: {err}')
+            return
+        if not (np.isfinite(plan.t_start_s) and np.isfinite(plan.duration_s)
+                and plan.duration_s > 0 and np.all(np.isfinite(plan.to_array()))):
+            self._warn_once('plan', f'ignoring step plan {plan.index}: non-finite values')
+            return
+        self._plans[plan.index] = plan
+        self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
+        if not self.started:
+            self._try_start(float(self._ctx.now_s()))
+
+    def _on_command(self, record: Any) -> None:
+        try:
+            tau = np.asarray(record.data, dtype=float).reshape(-1)
+        except (AttributeError, TypeError, ValueError) as err:
+            self._warn_once('command', f'ignoring a malformed torque command: {err}')
+            return
+        if tau.size != TORQUE_COMMAND.size or not np.all(np.isfinite(tau)):
+            self._warn_once('command', f'ignoring a torque command of {tau.size} values '
+                            f'(expected {TORQUE_COMMAND.size} finite N·m)')
+            return
+        self._tau = tau
+        self._tau_stamp = float(self._ctx.now_s())
+
+    def _try_start(self, now: float) -> None:
+        plan = active_plan(self._qplans, now, self.rate_hz)
+        if plan is None:
+            return
+        if tick(now, self.rate_hz) != tick(plan.t_start_s, self.rate_hz):
+            self._ctx.log('warn', f'plant starts at {now:.3f} s inside step {plan.index} '
+                          f'(from its start posture)')
+        self.plant.reset(plan)
+        self.plant.t_s = tick(now, self.rate_hz) / self.rate_hz
+        self._current = plan
+        self.started = True
+        self._publish()
+
+    def _on_timer(self) -> None:
+        now = float(self._ctx.now_s())
+        if not self.started:
+            self._try_start(now)
+            return
+        if self.finished or self._current is None:
+            return
+        k_now = tick(now, self.rate_hz)
+        k_plant = tick(self.plant.t_s, self.rate_hz)
+        while k_plant < k_now and not self.finished:
+            if self._tau_stamp is None or tick(self._tau_stamp, self.rate_hz) != k_plant:
+                self.missed_commands += 1
+            w = inputs_from_torques(self._tau, self._current.stance)
+            w[5] = 0.0  # no swing-ankle torque in single support
+            self.plant.advance(w, 1.0 / self.rate_hz)
+            k_plant += 1
+            self.plant.t_s = k_plant / self.rate_hz
+            nxt = active_plan(self._qplans, self.plant.t_s, self.rate_hz)
+            if nxt is None:
+                self.finished = True
+            elif nxt.index != self._current.index:
+                self.plant.change_stance(nxt.stance)
+                self._current = nxt
+        self._publish()
+
+    def _publish(self) -> None:
+        angles, rates, efforts = self.plant.segment_state()
+        stamp = self.plant.t_s
+        self._pub_state.publish(JointStateRecord(
+            stamp_s=stamp, names=SEGMENTS, position=angles, velocity=rates, effort=efforts))
+        self._pub_markers.publish(stick_figure(
+            self.plant.joint_points(), self.plant.stance.label == 'right', stamp))
+        self.published += 1
+
+    def close(self) -> None:
+        """Nothing to release (idempotent)."""

@@ -1,0 +1,221 @@
+"""``gait-sim run`` as a library call: the node graph in the local runtime, then the metrics.
+
+One run = the five nodes of DESIGN section 1 in one ``LocalRuntime`` (recorder first, so
+it sees every message from t = 0), run until the last step's end, the bag closed (also on
+Ctrl-C / SIGTERM), then ``metrics.json``, figures and ``report.md`` computed *from the bag*
+with the same code as ``gait-sim compare`` (so both agree by construction).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import sys
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+from gait_contract.errors import GaitInputError
+from gait_contract.schedule import end_tick
+
+__all__ = ['RunOutcome', 'RunRequest', 'build_parameters', 'run_pipeline']
+
+MODES = ('predictive', 'tracking')
+
+
+@dataclass(frozen=True)
+class RunRequest:
+    """What one ``gait-sim run`` asks for (SI units)."""
+
+    out_dir: Path
+    mocap: Path | None = None
+    """Motion-capture file (BVH/C3D); ``None`` = the bundled default gait."""
+    mass_kg: float | None = None
+    """Body mass; ``None`` = the configuration's (70 kg, the seed's, by default)."""
+    height_m: float | None = None
+    """Body height; ``None`` = the configuration's (1.78 m by default)."""
+    steps: int | None = None
+    """Number of steps; ``None`` = the configuration's."""
+    mode: str = 'predictive'
+    """``predictive`` (boundary values only) or ``tracking`` (follows the mocap frames)."""
+    config: Path | None = None
+    """ROS 2 parameter YAML (the one ``ros2 launch`` uses); ``None`` = built-in defaults."""
+    overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
+    """Extra per-node parameters, applied last."""
+    paced: bool = False
+    """Pace the simulated clock to wall time (live view); default as fast as possible."""
+    rate: float = 1.0
+    """Pacing speed-up (simulated s per wall s) when ``paced``."""
+
+
+@dataclass(frozen=True)
+class RunOutcome:
+    """What a run produced."""
+
+    out_dir: Path
+    bag_dir: Path
+    metrics: dict[str, Any]
+    figures: tuple[Path, ...]
+    report: Path
+    interrupted: bool = False
+
+
+def _validate(req: RunRequest) -> None:
+    if req.mode not in MODES:
+        raise GaitInputError(f'--mode {req.mode!r}: expected one of {", ".join(MODES)}')
+    for name, value, lo, hi, unit in (('--mass', req.mass_kg, 20.0, 250.0, 'kg'),
+                                      ('--height', req.height_m, 1.0, 2.5, 'm')):
+        if value is not None and not (math.isfinite(value) and lo <= value <= hi):
+            raise GaitInputError(f'{name} {value!r}: expected {lo:g}-{hi:g} {unit}')
+    if req.steps is not None and req.steps < 1:
+        raise GaitInputError(f'--steps {req.steps}: expected at least 1 step')
+    if req.mocap is not None and not Path(req.mocap).is_file():
+        raise GaitInputError(f'{req.mocap}: no such motion-capture file')
+
+
+def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[str, dict[str, Any]]:
+    """Per-node parameters: capture's subject < config file < command line < overrides.
+
+    With ``--mocap``, the subject's height and thigh/shin lengths come from the file's skeleton
+    (``gait_mocap.playback.subject_parameters``) unless the config file sets them. Command-line
+    values go to every node that declares the parameter (``subject.mass_kg``,
+    ``subject.height_m``, ``mocap_file``, ``steps``, ``mode``), so all nodes see one subject.
+    """
+    from gait_mocap.playback import subject_parameters
+    from gait_sim.params import load_parameters
+
+    from_file: dict[str, dict[str, Any]] = {}
+    if req.config is not None:
+        from_file = load_parameters(req.config, node_classes)
+    subject = subject_parameters(req.mocap) if req.mocap is not None else {}
+    cli: dict[str, Any] = {'mode': req.mode}
+    if req.mocap is not None:
+        cli['mocap_file'] = str(Path(req.mocap).resolve())
+    if req.mass_kg is not None:
+        cli['subject.mass_kg'] = float(req.mass_kg)
+    if req.height_m is not None:
+        cli['subject.height_m'] = float(req.height_m)
+    if req.steps is not None:
+        cli['steps'] = int(req.steps)
+    params: dict[str, dict[str, Any]] = {}
+    for cls in node_classes:
+        declared = cls.PARAMETERS
+        mine = params.setdefault(cls.NAME, {})
+        mine.update({k: v for k, v in subject.items() if k in declared})
+        mine.update(from_file.get(cls.NAME, {}))
+        mine.update({k: v for k, v in cli.items() if k in declared})
+        mine.update(req.overrides.get(cls.NAME, {}))
+    params.setdefault('recorder', {})['output_dir'] = str(Path(req.out_dir) / 'bag')
+    return params
+
+
+def _software_version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return f'gait_sim {version("gait_sim")}'
+    except PackageNotFoundError:  # pragma: no cover - running from a source tree
+        return 'gait_sim (source tree)'
+
+
+def _node_order(classes: tuple[type, ...]) -> tuple[type, ...]:
+    """Recorder first (it must see the plant's t = 0 state), then the graph's order."""
+    return tuple(sorted(classes, key=lambda c: c.NAME != 'recorder'))
+
+
+def run_pipeline(
+    req: RunRequest, *, progress: bool = True,
+    on_runtime: Callable[[Any], None] | None = None,
+) -> RunOutcome:
+    """Run the graph offline and write ``bag/``, ``metrics.json``, ``figures/``, ``report.md``.
+
+    Args:
+        req: the run.
+        progress: show a progress bar on stderr (simulated seconds).
+        on_runtime: called with the ``LocalRuntime`` once all nodes exist (tests, live view).
+
+    Raises:
+        GaitInputError: bad file, setting or value (one line; the CLI exits 2).
+    """
+    from gait_record.bag import durable_signals
+    from gait_record.report import write_analysis
+    from gait_record.run_data import load_run
+    from gait_sim.params import graph_node_classes
+    from gait_sim.runtime import LocalRuntime
+
+    _validate(req)
+    out_dir = Path(req.out_dir)
+    bag_dir = out_dir / 'bag'
+    if bag_dir.exists():
+        raise GaitInputError(f'{bag_dir}: exists already; choose another --out')
+    classes = graph_node_classes()
+    params = build_parameters(req, classes)
+    out_dir.mkdir(parents=True, exist_ok=True)
+
+    runtime = LocalRuntime(parameters=params, paced=req.paced, rate=req.rate)
+    interrupted = False
+    with durable_signals():
+        try:
+            nodes = {cls.NAME: runtime.add_node(cls) for cls in _node_order(classes)}
+            recorder = nodes['recorder']
+            playback = nodes['mocap_playback']
+            plans = playback.plans
+            rate_hz = float(runtime.nodes['plant'].rate_hz)
+            last = end_tick(plans, rate_hz)
+            until_s = (last or 0) / rate_hz
+            effective = _effective_parameters(classes, params)
+            meta = {
+                'mode': req.mode,
+                'mocap': Path(req.mocap).name if req.mocap else 'default gait',
+                'subject': json.dumps({'mass_kg': effective['plant']['subject.mass_kg'],
+                                       'height_m': effective['plant']['subject.height_m']},
+                                      sort_keys=True),
+                'rate_hz': repr(rate_hz),
+                'steps': str(len(plans)),
+                'parameter_set': str(effective['plant']['model.parameter_set']),
+                'config': json.dumps(effective, sort_keys=True),
+                'software_version': _software_version(),
+            }
+            for key, value in meta.items():
+                recorder.set_metadata(key, value)
+            if on_runtime is not None:
+                on_runtime(runtime)
+            stats = _run_with_progress(runtime, until_s, progress)
+            recorder.set_metadata('realtime_factor', repr(stats.realtime_factor))
+        except KeyboardInterrupt:
+            interrupted = True
+        finally:
+            runtime.close()
+    if interrupted:
+        print(f'gait-sim: interrupted; the bag up to that moment is complete in {bag_dir}',
+              file=sys.stderr)
+        return RunOutcome(out_dir, bag_dir, {}, (), out_dir / 'report.md', interrupted=True)
+
+    analysis = write_analysis(load_run(bag_dir), out_dir)
+    return RunOutcome(out_dir, bag_dir, analysis.metrics, tuple(analysis.figures),
+                      analysis.report_path)
+
+
+def _effective_parameters(
+    classes: tuple[type, ...], params: Mapping[str, Mapping[str, Any]]
+) -> dict[str, dict[str, Any]]:
+    """Every node's full parameter set (defaults + overrides), as the nodes see it."""
+    from gait_sim.params import resolve_parameters
+
+    return {cls.NAME: resolve_parameters(cls.NAME, cls.PARAMETERS, params.get(cls.NAME, {}))
+            for cls in classes}
+
+
+def _run_with_progress(runtime: Any, until_s: float, progress: bool) -> Any:
+    if not progress:
+        return runtime.run(until_s)
+    from tqdm import tqdm
+
+    with tqdm(total=round(until_s, 3), unit='sim s', desc='gait-sim run',
+              bar_format='{desc}: {percentage:3.0f}%|{bar}| {n:.2f}/{total:.2f} sim s '
+                         '[{elapsed}<{remaining}]', file=sys.stderr, disable=None) as bar:
+        def tick(now_s: float) -> None:
+            bar.update(round(min(now_s, until_s), 3) - bar.n)
+
+        return runtime.run(until_s, progress=tick)

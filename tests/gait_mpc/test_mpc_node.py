@@ -1,0 +1,115 @@
+"""MpcNode through a fake NodeContext: contract topics, layouts, robustness."""
+
+from __future__ import annotations
+
+import mpc_cases as cases
+import numpy as np
+import pytest
+from mpc_fake_context import Bus, FakeContext
+
+from gait_contract.joints import SEGMENTS, TORQUES, segments_from_coordinates
+from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND
+from gait_contract.records import DiagnosticRecord, JointStateRecord, MultiArrayRecord
+from gait_contract.topics import (
+    DIAGNOSTICS,
+    MPC_PREDICTION,
+    MPC_TORQUE_COMMAND,
+    PLANT_SEGMENT_ANGLES,
+    STEP_PLAN,
+)
+from gait_contract.topics import MPC_DIAGNOSTICS as MPC_DIAGNOSTICS_TOPIC
+from gait_mpc.mpc_node import MpcNode
+from gait_plant.plant_node import PlantNode
+
+FAST = {'mpc.knots': 6, 'mpc.jit': False}
+
+
+def _state(plan, t, z=None, dz=None):
+    z = plan.z0 if z is None else z
+    dz = plan.dz0 if dz is None else dz
+    return JointStateRecord(stamp_s=t, names=SEGMENTS,
+                            position=segments_from_coordinates(z, plan.stance),
+                            velocity=segments_from_coordinates(dz, plan.stance))
+
+
+@pytest.fixture()
+def node():
+    bus = Bus()
+    ctx = FakeContext(MpcNode, bus, FAST)
+    n = MpcNode(ctx)
+    plan = cases.nearby_plan(duration_s=0.1)
+    bus.deliver(STEP_PLAN, plan.to_record())
+    return bus, ctx, n, plan
+
+
+def test_one_plant_state_gives_one_command_prediction_and_diagnostics(node):
+    bus, ctx, _, plan = node
+    bus.deliver(PLANT_SEGMENT_ANGLES, _state(plan, 0.0))
+    (cmd,) = bus.on(MPC_TORQUE_COMMAND.name)
+    assert isinstance(cmd, MultiArrayRecord)
+    assert cmd.dims == ((TORQUE_COMMAND.label, 6, 6),) and TORQUE_COMMAND.fields == TORQUES
+    assert np.all(np.isfinite(cmd.data))
+    (pred,) = bus.on(MPC_PREDICTION.name)
+    table = pred.as_table()
+    assert pred.dims[1][0] == ','.join(PREDICTION_COLUMNS) and table.shape == (7, 6)
+    assert table[0, 0] == 0.0 and table[-1, 0] == pytest.approx(plan.t_end_s)
+    np.testing.assert_allclose(table[0, 1:], segments_from_coordinates(plan.z0, plan.stance))
+    (diag,) = bus.on(MPC_DIAGNOSTICS_TOPIC.name)
+    row = dict(zip(MPC_DIAGNOSTICS.fields, diag.data, strict=True))
+    assert diag.dims[0][0] == MPC_DIAGNOSTICS.label
+    assert row['solves'] == 1 and row['failures'] == 0 and row['iterations'] > 0
+    assert row['horizon'] == 6 and row['step_index'] == 0 and row['solve_ms'] > 0
+    (ros,) = bus.on(DIAGNOSTICS.name)
+    assert isinstance(ros, DiagnosticRecord) and ros.name == 'mpc' and ros.level in (0, 1)
+    assert dict(ros.values)['solves'] == repr(1.0)
+    assert set(ctx.publishers) == {MPC_TORQUE_COMMAND, MPC_PREDICTION, MPC_DIAGNOSTICS_TOPIC,
+                                   DIAGNOSTICS}
+
+
+def test_a_repeated_stamp_resends_the_command_without_solving(node):
+    bus, _, n, plan = node
+    bus.deliver(PLANT_SEGMENT_ANGLES, _state(plan, 0.0))
+    bus.deliver(PLANT_SEGMENT_ANGLES, _state(plan, 0.0))
+    cmds = bus.on(MPC_TORQUE_COMMAND.name)
+    assert len(cmds) == 2 and n.mpc.solves == 1
+    np.testing.assert_array_equal(cmds[0].data, cmds[1].data)
+
+
+def test_states_outside_every_step_and_malformed_ones_are_ignored(node):
+    bus, ctx, n, plan = node
+    bus.deliver(PLANT_SEGMENT_ANGLES, _state(plan, plan.t_end_s))      # the walk is over
+    bus.deliver(PLANT_SEGMENT_ANGLES, JointStateRecord(0.0, ('a', 'b'), [1.0, 2.0]))
+    bus.deliver(PLANT_SEGMENT_ANGLES, _state(plan, 0.01, z=np.full(5, np.nan)))
+    bus.deliver(STEP_PLAN, MultiArrayRecord.flat(TORQUE_COMMAND, np.zeros(6)))  # not a plan
+    assert bus.on(MPC_TORQUE_COMMAND.name) == [] and n.mpc.solves == 0
+    assert n.bad_messages == 3 and all(level == 'warn' for level, _ in ctx.logs)
+
+
+def test_joint_names_in_any_order_are_mapped_by_name(node):
+    bus, _, _, plan = node
+    rec = _state(plan, 0.0)
+    order = [4, 2, 0, 3, 1]
+    shuffled = JointStateRecord(0.0, tuple(SEGMENTS[i] for i in order), rec.position[order],
+                                rec.velocity[order])
+    bus.deliver(PLANT_SEGMENT_ANGLES, shuffled)
+    (pred,) = bus.on(MPC_PREDICTION.name)
+    np.testing.assert_allclose(pred.as_table()[0, 1:], rec.position)
+
+
+def test_plant_and_mpc_nodes_close_the_loop_on_one_bus():
+    bus = Bus()
+    mpc = MpcNode(FakeContext(MpcNode, bus, FAST))
+    pctx = FakeContext(PlantNode, bus)
+    plant = PlantNode(pctx)
+    plan = cases.nearby_plan(duration_s=0.2)
+    bus.deliver(STEP_PLAN, plan.to_record())
+    (period, tick), = pctx.timers
+    for k in range(1, 25):
+        bus.t = k * period
+        tick()
+    assert plant.finished and plant.missed_commands == 0
+    assert mpc.mpc.solves == 20 and mpc.mpc.failures == 0
+    states = bus.on(PLANT_SEGMENT_ANGLES.name)
+    assert [s.stamp_s for s in states] == pytest.approx([k * 0.01 for k in range(21)])
+    err = states[-1].position - segments_from_coordinates(plan.zT, plan.stance)
+    assert np.degrees(np.abs(err)).max() < 1.0

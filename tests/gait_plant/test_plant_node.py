@@ -1,0 +1,117 @@
+"""PlantNode through a fake NodeContext: start, zero-order hold, stance change, stop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from plant_fake_context import Bus, FakeContext
+
+from gait_contract.joints import SEGMENTS, Stance, segments_from_coordinates, torques_from_inputs
+from gait_contract.layouts import TORQUE_COMMAND
+from gait_contract.records import JointStateRecord, MarkerArrayRecord, MultiArrayRecord, StepPlan
+from gait_contract.topics import MPC_TORQUE_COMMAND, PLANT_MARKERS, PLANT_SEGMENT_ANGLES, STEP_PLAN
+from gait_model.config import ModelConfig
+from gait_plant.plant import Plant
+from gait_plant.plant_node import LEG_OFFSET_M, PlantNode
+
+Z0 = np.array([0.05, 0.0, -0.1, 0.05, -0.4])
+PLAN0 = StepPlan(0, Stance.RIGHT, 0.0, 0.05, 0.0, Z0, Z0, np.zeros(5), np.zeros(5))
+PLAN1 = dataclasses.replace(PLAN0, index=1, stance=Stance.LEFT, t_start_s=0.05)
+
+
+def _start(plans=(PLAN0, PLAN1)):
+    bus = Bus()
+    ctx = FakeContext(PlantNode, bus)
+    node = PlantNode(ctx)
+    for p in plans:
+        bus.deliver(STEP_PLAN, p.to_record())
+    (period, tick), = ctx.timers
+    return bus, ctx, node, period, tick
+
+
+def test_initial_state_is_published_at_the_first_step_start():
+    bus, _, node, period, _ = _start()
+    assert period == pytest.approx(0.01) and node.rate_hz == 100.0
+    (state,) = bus.on(PLANT_SEGMENT_ANGLES.name)
+    assert isinstance(state, JointStateRecord) and state.stamp_s == 0.0
+    assert state.names == SEGMENTS
+    np.testing.assert_allclose(state.position, segments_from_coordinates(Z0, Stance.RIGHT))
+    np.testing.assert_allclose(state.velocity, 0.0)
+    np.testing.assert_allclose(state.effort, 0.0)
+    (markers,) = bus.on(PLANT_MARKERS.name)
+    assert isinstance(markers, MarkerArrayRecord) and markers.frame_id == 'world'
+    trunk, _, right, left = markers.strips
+    assert np.all(right.points[:, 1] == -LEG_OFFSET_M) and np.all(left.points[:, 1] == LEG_OFFSET_M)
+    assert trunk.points[1, 2] > trunk.points[0, 2] > 0.5   # z up: trunk above the hip
+    assert right.points[-1, 2] == pytest.approx(0.0)        # right = stance ankle on the ground
+
+
+def test_held_command_is_integrated_like_the_core_plant():
+    bus, _, node, period, tick = _start()
+    w = np.array([1.0, -2.0, 3.0, 4.0, 20.0, 0.0])
+    bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND,
+                                                          torques_from_inputs(w, Stance.RIGHT)))
+    bus.t = period
+    tick()
+    ref = Plant(ModelConfig().build())
+    ref.reset(PLAN0)
+    ref.advance(w, period)
+    state = bus.on(PLANT_SEGMENT_ANGLES.name)[-1]
+    assert state.stamp_s == pytest.approx(0.01)
+    np.testing.assert_allclose(state.position, segments_from_coordinates(ref.x[:5], Stance.RIGHT))
+    np.testing.assert_allclose(state.effort,
+                               segments_from_coordinates(ref.generalised_torques(), Stance.RIGHT))
+    assert node.missed_commands == 0
+
+
+def test_missed_commands_are_counted_and_the_torque_held():
+    bus, _, node, period, tick = _start()
+    for k in (1, 2, 3):
+        bus.t = k * period
+        tick()
+    assert node.missed_commands == 3 and len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 4
+
+
+def test_stance_changes_at_the_step_boundary_and_publishing_stops_after_the_last_step():
+    bus, _, node, period, tick = _start()
+    for k in range(1, 15):
+        bus.t = k * period
+        tick()
+    states = bus.on(PLANT_SEGMENT_ANGLES.name)
+    assert [s.stamp_s for s in states] == pytest.approx([k * 0.01 for k in range(11)])
+    assert node.finished and node.plant.stance == Stance.LEFT
+    ref = Plant(ModelConfig().build())
+    ref.reset(PLAN0)
+    for _ in range(5):
+        ref.advance(np.zeros(6), period)
+    # t = 0.05: the first state of step 1 = the end of step 0, anatomically unchanged
+    np.testing.assert_allclose(states[5].position,
+                               segments_from_coordinates(ref.x[:5], Stance.RIGHT), atol=1e-12)
+    ref.change_stance(Stance.LEFT)
+    for _ in range(5):
+        ref.advance(np.zeros(6), period)
+    np.testing.assert_allclose(node.plant.x, ref.x, atol=1e-12)
+    np.testing.assert_allclose(node.plant.stance_ankle, ref.stance_ankle)
+
+
+def test_malformed_commands_and_plans_are_ignored():
+    bus, ctx, node, period, tick = _start()
+    bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord(((TORQUE_COMMAND.label, 3, 3),), [1, 2, 3]))
+    bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND, np.full(6, np.inf)))
+    bus.deliver(STEP_PLAN, MultiArrayRecord.flat(TORQUE_COMMAND, np.zeros(6)))
+    assert node.bad_messages == 3 and ctx.logs and all(lv == 'warn' for lv, _ in ctx.logs)
+    bus.t = period
+    tick()
+    assert np.all(np.isfinite(bus.on(PLANT_SEGMENT_ANGLES.name)[-1].position))
+
+
+def test_nothing_happens_without_plans():
+    bus = Bus()
+    ctx = FakeContext(PlantNode, bus)
+    node = PlantNode(ctx)
+    (period, tick), = ctx.timers
+    bus.t = period
+    tick()
+    assert bus.on(PLANT_SEGMENT_ANGLES.name) == [] and not node.started
