@@ -83,4 +83,4 @@ def test_a_cmu_trial_meets_the_end_point_target(cmu_dir):
     t_file = kin.times_s - schedule.t0_s
     ref = np.stack([np.interp(res.times_s, t_file, kin.angles[:, j]) for j in range(5)], axis=1)
     rms = np.degrees(np.sqrt(np.mean((res.angles - ref) ** 2, axis=0)))
-    assert np.all(rms[1:] < 15.0)  # a walk, not a fall (the measured values are in TUNING.md)
+    assert np.all(rms[1:] < 15.0)  # a walk, not a fall (the measured values are in docs/tuning.md)

@@ -25,9 +25,9 @@ the structure FATROP exploits (Riccati recursion over the stages).
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import os
-import shutil
 import subprocess
 import tempfile
 from dataclasses import dataclass
@@ -397,8 +397,11 @@ class EndpointOcp:
             with tempfile.TemporaryDirectory(dir=cache) as tmp:
                 src = Path(tmp) / 'nlp.c'
                 probe = ca.nlpsol('endpoint_mpc', plugin, self._nlp, {**opts, 'expand': True})
-                probe.generate_dependencies('nlp.c', {'with_header': False})
-                shutil.move('nlp.c', src)
+                # CasADi writes into the working directory only: generate in our private
+                # temporary one, so concurrent processes (batch workers) never collide and
+                # the user's directory is never touched.
+                with contextlib.chdir(tmp):
+                    probe.generate_dependencies('nlp.c', {'with_header': False})
                 digest = hashlib.sha256(src.read_bytes() + plugin.encode()).hexdigest()[:20]
                 library = cache / f'endpoint_{digest}.so'
                 if library.exists():

@@ -37,7 +37,7 @@ SOLVERS: tuple[str, ...] = ('fatrop', 'ipopt', 'sqp_rti')
 """``fatrop``: structure-exploiting interior point (Riccati recursion over the stages;
 default). ``ipopt``: general interior point with MUMPS. ``sqp_rti``: one SQP iteration per
 control step (CasADi ``sqpmethod`` + ``qrqp``); kept for experiments, measured slower and
-less reliable on this problem (TUNING.md)."""
+less reliable on this problem (docs/tuning.md)."""
 
 WARM_STARTS: tuple[str, ...] = ('primal', 'primal_dual', 'none')
 """How a solve is initialised from the previous one (see ``MpcSettings.warm_start``)."""
@@ -61,7 +61,7 @@ class MpcSettings:
     """``'predictive'`` (default) or ``'tracking'``, see ``MODES``."""
     solver: str = field(default='fatrop', metadata=_key('mpc.solver'))
     """NLP solver, one of ``SOLVERS``; default ``'fatrop'`` (same optimum as IPOPT here at
-    about half the time per iteration, see TUNING.md)."""
+    about half the time per iteration, see docs/tuning.md)."""
     knots: int = field(default=12, metadata=_key('mpc.knots'))
     """Intervals of the shrinking horizon (>= 1), default 12. The first interval is one
     control period; the others share the rest of the step evenly (time-scaled grid), so

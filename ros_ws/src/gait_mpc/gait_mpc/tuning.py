@@ -1,4 +1,4 @@
-"""Measure MPC settings on motion-capture trials (the numbers behind ``TUNING.md``).
+"""Measure MPC settings on motion-capture trials (the numbers behind ``docs/tuning.md``).
 
 ``evaluate_trial`` runs the ROS-free closed loop (``gait_mpc.closed_loop.simulate``) on
 consecutive steps of one trial in predictive mode and compares the plant's segment angles
