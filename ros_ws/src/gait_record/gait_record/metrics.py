@@ -21,10 +21,11 @@ All angles inside are rad; every number written is in degrees (``*_deg``) or ms.
   - knee flexion = thigh angle - shin angle (the shin rotated back relative to the thigh;
     zero with the leg straight, positive when the knee bends).
 
-* ``steps[].endpoint_error_deg``: signed model - target at the step's end ``t_start +
-  duration``, the plant interpolated there; the target is the plan's ``zT`` (the mocap
-  posture at that heel strike as the playback planned it) mapped from the step's stance
-  coordinates to ``SEGMENTS``.
+* ``steps[].endpoint_error_deg``: signed model - target at the step's end on the control
+  grid (``gait_contract.schedule.quantise_plan``: the tick where plant and MPC end the step,
+  within half a control period of ``t_start + duration``), the plant interpolated there; the
+  target is the plan's ``zT`` (the mocap posture at that heel strike as the playback planned
+  it) mapped from the step's stance coordinates to ``SEGMENTS``.
   Null when the plant did not reach the step's end.
 * ``mpc``: counts are the final running counters of ``/mpc/diagnostics`` (they count every
   solve even if a row was lost); solve-time percentiles (linear interpolation) over the
@@ -49,6 +50,7 @@ from numpy.typing import NDArray
 
 from gait_contract.joints import SEGMENTS, segments_from_coordinates
 from gait_contract.layouts import MPC_DIAGNOSTICS
+from gait_contract.schedule import quantise_plan
 from gait_record.run_data import RunData
 
 __all__ = [
@@ -160,7 +162,8 @@ def _steps(run: RunData, t1: float) -> list[dict[str, Any]]:
     for plan in run.plans:
         if plan.t_start_s >= t1:
             continue  # never simulated
-        t_end = plan.t_end_s
+        t_end = (quantise_plan(plan, run.rate_hz).t_end_s
+                 if run.rate_hz and math.isfinite(run.rate_hz) else plan.t_end_s)
         target = segments_from_coordinates(plan.zT, plan.stance)
         error: dict[str, float | None] | None = None
         if plant.times_s[0] <= t_end <= last:

@@ -1,0 +1,167 @@
+"""`gait-sim run` end to end: the node graph in the local runtime, its bag, its metrics."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from mcap.reader import make_reader
+from mcap_ros2.decoder import DecoderFactory
+from rosbags.highlevel import AnyReader
+
+from gait_contract.joints import SEGMENTS
+from gait_contract.schedule import end_tick
+from gait_contract.topics import ALL_TOPICS
+from gait_record.metrics import compute_metrics
+from gait_record.run_data import load_run
+from gait_sim.cli.main import main as cli_main
+from gait_sim.pipeline import RunRequest, run_pipeline
+
+GAIT_SIM = Path(sys.executable).with_name('gait-sim')
+# Wall-clock measurements: they differ in every execution, everything else must not.
+TIMING = {'solve_ms_p50', 'solve_ms_p99', 'solve_ms_max', 'deadline_misses'}
+
+
+def _without_timing(metrics: dict) -> dict:
+    out = {k: v for k, v in metrics.items() if k != 'realtime_factor'}
+    out['mpc'] = {k: v for k, v in metrics['mpc'].items() if k not in TIMING}
+    return out
+
+
+@pytest.fixture(scope='module')
+def default_run(tmp_path_factory):
+    """One run of the bundled default gait (two steps), shared by the tests below."""
+    out = tmp_path_factory.mktemp('run') / 'default'
+    return run_pipeline(RunRequest(out_dir=out, steps=2), progress=False)
+
+
+def test_run_writes_bag_metrics_figures_and_report(default_run) -> None:
+    out = default_run.out_dir
+    assert (out / 'bag' / 'metadata.yaml').is_file()
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert metrics['mode'] == 'predictive' and metrics['mocap'] == 'default gait'
+    assert set(metrics['rms_deg']) == set(SEGMENTS)
+    assert len(metrics['steps']) == 2
+    assert metrics['mpc']['solves'] > 100 and metrics['mpc']['failures'] == 0
+    # the MPC reaches each step's end posture (the end-point controller's job)
+    for step in metrics['steps']:
+        assert max(abs(v) for v in step['endpoint_error_deg'].values()) < 1.0
+    assert all(p.stat().st_size > 10_000 for p in default_run.figures)
+    assert default_run.report.is_file()
+
+
+def test_bag_has_every_contract_topic_at_its_rate(default_run) -> None:
+    bag = default_run.bag_dir
+    run = load_run(bag)
+    rate = run.rate_hz
+    t_end = end_tick(run.plans, rate) / rate
+    with AnyReader([bag]) as reader:
+        types = {c.topic: c.msgtype for c in reader.connections}
+        counts = {c.topic: c.msgcount for c in reader.connections}
+        stamps: dict[str, list[int]] = {}
+        for conn, t_ns, _ in reader.messages():
+            stamps.setdefault(conn.topic, []).append(t_ns)
+    assert types == {t.name: t.msg_type for t in ALL_TOPICS}
+    for topic, ts in stamps.items():
+        assert np.all(np.diff(ts) >= 0), topic
+    # control-rate topics: one message per tick of [0, t_end]; mocap: the capture rate
+    n_control = round(t_end * rate) + 1
+    assert abs(counts['/plant/segment_angles'] - n_control) <= 1
+    assert abs(counts['/reference/segment_angles'] - n_control) <= 1
+    assert abs(counts['/mpc/torque_command'] - (n_control - 1)) <= 1
+    assert abs(counts['/mocap/segment_angles'] - (round(t_end * 120.0) + 1)) <= 1
+    assert counts['/gait/step_plan'] == 2
+    meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
+    assert meta['storage_identifier'] == 'mcap'
+    assert meta['custom_data']['mode'] == 'predictive'
+
+
+def test_bag_decodes_with_mcap_ros2_and_has_the_rosbag2_record(default_run) -> None:
+    mcap_file = next(default_run.bag_dir.glob('*.mcap'))
+    with mcap_file.open('rb') as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        summary = reader.get_summary()
+        assert summary is not None and summary.chunk_indexes
+        assert all(ci.message_index_offsets for ci in summary.chunk_indexes)
+        names = {m.name for m in reader.iter_metadata()}
+        assert 'rosbag2' in names
+        n = 0
+        for _, channel, _, msg in reader.iter_decoded_messages(topics=['/plant/segment_angles']):
+            assert list(msg.name) == list(SEGMENTS)
+            assert channel.metadata['topic_type_hash'].startswith('RIHS01_')
+            n += 1
+    assert n > 100
+
+
+def test_compare_recomputes_the_metrics_run_wrote(default_run, tmp_path, capsys) -> None:
+    written = json.loads((default_run.out_dir / 'metrics.json').read_text())
+    assert cli_main(['compare', str(default_run.bag_dir), '--out', str(tmp_path / 'c')]) == 0
+    again = json.loads((tmp_path / 'c' / 'metrics.json').read_text())
+    assert again == written  # from the same bag: identical floats, within 1e-9 a fortiori
+    assert 'RMS' in capsys.readouterr().out
+
+
+def test_same_inputs_give_identical_metrics(default_run, tmp_path) -> None:
+    second = run_pipeline(RunRequest(out_dir=tmp_path / 'again', steps=2), progress=False)
+    first = json.loads((default_run.out_dir / 'metrics.json').read_text())
+    assert _without_timing(second.metrics) == _without_timing(first)
+    assert _without_timing(compute_metrics(load_run(second.bag_dir))) == _without_timing(first)
+
+
+@pytest.mark.parametrize('argv, needle', [
+    (['--mocap', 'no/such/file.bvh'], 'no such file'),
+    (['--mass', 'nan'], 'mass'),
+    (['--mass', '500'], 'mass'),
+    (['--height', '178'], 'height'),
+    (['--steps', '0'], 'steps'),
+])
+def test_bad_input_is_one_line_and_exit_2(tmp_path, argv, needle) -> None:
+    proc = subprocess.run([str(GAIT_SIM), 'run', '--out', str(tmp_path / 'o'), *argv],
+                          capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert needle in proc.stderr and 'Traceback' not in proc.stderr
+    assert lines[-1].startswith('gait-sim: error:') or 'usage:' in proc.stderr
+
+
+def test_existing_bag_dir_is_refused(default_run, capsys) -> None:
+    assert cli_main(['run', '--out', str(default_run.out_dir), '--no-progress']) == 2
+    assert 'exists' in capsys.readouterr().err
+
+
+def test_cmu_trial_two_steps(cmu_dir, tmp_path) -> None:
+    out = tmp_path / '07_03'
+    assert cli_main(['run', '--mocap', str(cmu_dir / '07_03.bvh'), '--steps', '2',
+                     '--out', str(out), '--no-progress']) == 0
+    metrics = json.loads((out / 'metrics.json').read_text())
+    assert metrics['mocap'] == '07_03.bvh' and len(metrics['steps']) == 2
+    # a walk that follows the capture, not a fall (measured values: README, docs/tuning.md)
+    assert all(v < 10.0 for v in metrics['rms_deg'].values())
+
+
+def test_sigint_midway_leaves_a_complete_bag(tmp_path) -> None:
+    out = tmp_path / 'interrupted'
+    proc = subprocess.Popen([str(GAIT_SIM), 'run', '--out', str(out), '--no-progress'],
+                            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    mcap_dir = out / 'bag'
+    deadline = time.monotonic() + 120
+    while time.monotonic() < deadline and not list(mcap_dir.glob('*.mcap')):
+        time.sleep(0.05)
+    time.sleep(1.0)  # let it record for a while
+    os.kill(proc.pid, signal.SIGINT)
+    _, err = proc.communicate(timeout=120)
+    if proc.returncode == 0:
+        pytest.skip('the run finished before the signal arrived')
+    assert proc.returncode == 130, err
+    assert 'Traceback' not in err
+    with AnyReader([mcap_dir]) as reader:
+        n = sum(1 for _ in reader.messages())
+    assert n > 0
