@@ -149,13 +149,14 @@ def test_cmu_trial_two_steps(cmu_dir, tmp_path) -> None:
 
 def test_sigint_midway_leaves_a_complete_bag(tmp_path) -> None:
     out = tmp_path / 'interrupted'
-    proc = subprocess.Popen([str(GAIT_SIM), 'run', '--out', str(out), '--no-progress'],
+    proc = subprocess.Popen([str(GAIT_SIM), 'run', '--out', str(out), '--no-progress',
+                             '--steps', '6'],
                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     mcap_dir = out / 'bag'
     deadline = time.monotonic() + 120
     while time.monotonic() < deadline and not list(mcap_dir.glob('*.mcap')):
         time.sleep(0.05)
-    time.sleep(1.0)  # let it record for a while
+    time.sleep(0.3)  # let it record for a while
     os.kill(proc.pid, signal.SIGINT)
     _, err = proc.communicate(timeout=120)
     if proc.returncode == 0:
@@ -165,3 +166,15 @@ def test_sigint_midway_leaves_a_complete_bag(tmp_path) -> None:
     with AnyReader([mcap_dir]) as reader:
         n = sum(1 for _ in reader.messages())
     assert n > 0
+
+
+def test_tracking_mode_follows_the_capture_and_says_so(default_run, tmp_path) -> None:
+    out = run_pipeline(RunRequest(out_dir=tmp_path / 'tracking', steps=2, mode='tracking'),
+                       progress=False)
+    assert out.metrics['mode'] == 'tracking'
+    predictive = json.loads((default_run.out_dir / 'metrics.json').read_text())['rms_deg']
+    tracking = out.metrics['rms_deg']
+    assert tracking != predictive
+    # following the frames on every coordinate gets closer to them than boundary values alone
+    assert np.mean(list(tracking.values())) < np.mean(list(predictive.values()))
+    assert 'tracking' in out.report.read_text()

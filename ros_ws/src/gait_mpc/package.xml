@@ -12,6 +12,8 @@
   <exec_depend>gait_contract</exec_depend>
   <exec_depend>gait_model</exec_depend>
   <exec_depend>gait_reference</exec_depend>
+  <exec_depend>gait_plant</exec_depend>
+  <exec_depend>gait_mocap</exec_depend>
   <exec_depend>gait_ros</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>sensor_msgs</exec_depend>

@@ -5,7 +5,9 @@
 Arguments: ``params_file`` (default: this package's ``config/gait.yaml``), ``start_delay_s``,
 and those of ``ARGUMENTS``: ``mocap_file`` (BVH/C3D), ``output_dir`` (the recorder's bag
 directory), ``mode`` (``predictive``/``tracking``), ``phases``. A non-empty one overrides the
-YAML for every node that declares that parameter; empty keeps the YAML's value.
+YAML for every node that declares that parameter; empty keeps the YAML's value. With a
+``mocap_file``, the subject's height and thigh/shin lengths come from its skeleton (as
+``gait-sim run --mocap`` does).
 
 Every node also gets ``run_start_ns`` (the rclpy adapter's parameter): the ROS time of run
 time 0, ``start_delay_s`` after the launch, the same for all five, so that they share one run
@@ -24,6 +26,8 @@ from launch.actions import DeclareLaunchArgument, OpaqueFunction
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from gait_mocap.playback import subject_parameters
+
 NODES = (
     # (package, executable, node name): the console scripts of the packages' setup.py
     ('gait_mocap', 'playback', 'mocap_playback'),
@@ -32,6 +36,9 @@ NODES = (
     ('gait_plant', 'plant', 'plant'),
     ('gait_record', 'recorder', 'recorder'),
 )
+
+MODEL_NODES = ('mocap_playback', 'reference', 'mpc', 'plant')
+"""The nodes that declare the subject/model parameters (``gait_model.config.ModelConfig``)."""
 
 ARGUMENTS = {
     # launch argument: (default, parameter name, nodes that declare it, description)
@@ -51,10 +58,15 @@ def _nodes(context, *_args, **_kwargs):
     values = {arg: LaunchConfiguration(arg).perform(context) for arg in ARGUMENTS}
     delay_s = float(LaunchConfiguration('start_delay_s').perform(context))
     run_start_ns = time.time_ns() + round(delay_s * 1e9)
+    # With a capture, the subject's height and segment lengths come from its skeleton, for
+    # every node with a model, exactly as `gait-sim run --mocap` does.
+    subject = subject_parameters(values['mocap_file']) if values['mocap_file'] else {}
     actions = []
     for package, executable, name in NODES:
         overrides = {param: values[arg] for arg, (_, param, nodes, _) in ARGUMENTS.items()
                      if name in nodes and values[arg] != ''}
+        if name in MODEL_NODES:
+            overrides.update(subject)
         overrides['run_start_ns'] = run_start_ns
         actions.append(Node(
             package=package, executable=executable, name=name, output='screen',

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
+from gait_contract.errors import GaitInputError
 from gait_contract.node_api import NodeContext
 from gait_contract.records import StepPlan
 from gait_contract.topics import MOCAP_MARKERS, MOCAP_SEGMENT_ANGLES, STEP_PLAN
@@ -64,6 +65,10 @@ class PlaybackNode:
         )
         self.playback = Playback(self.kinematics, self.schedule, float(ctx.parameter('rate_hz')))
         self.plans: tuple[StepPlan, ...] = self.schedule.plans
+        if len(self.plans) > STEP_PLAN.qos.depth:
+            raise GaitInputError(
+                f'steps={len(self.plans)}: at most {STEP_PLAN.qos.depth} steps per run (the '
+                'latched step-plan history); split the walk with first_step')
         self._markers = bool(ctx.parameter('publish_markers'))
         self._angles_pub = ctx.create_publisher(MOCAP_SEGMENT_ANGLES)
         self._markers_pub = ctx.create_publisher(MOCAP_MARKERS) if self._markers else None

@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gait_contract.errors import InfeasibleSettingsError
 from gait_contract.joints import (
     N_COORDINATES,
     N_INPUTS,
@@ -128,6 +129,9 @@ class EndpointMpc:
         self.model = model
         self.settings = settings
         self.ocp = EndpointOcp(model, settings)
+        if settings.mode == 'tracking' and reference is None:
+            raise InfeasibleSettingsError(
+                'mode=tracking needs the capture frames as reference (mocap_file)')
         self.reference = reference
         self._f_sw = model.f_swing_ankle
         self._f_inv = model.f_inverse
@@ -229,7 +233,9 @@ class EndpointMpc:
         rate_scale[1:] = 1.0 / np.maximum(h[:-1], s.period_s)
         mask = np.zeros(N_COORDINATES)
         ref = np.zeros((n, N_COORDINATES))
-        tracked = s.tracked
+        # Tracking mode follows the capture on every coordinate; predictive mode tracks only
+        # what the settings name, on a reference built from the boundary values.
+        tracked = tuple(range(N_COORDINATES)) if s.mode == 'tracking' else s.tracked
         if tracked:
             reference = self._reference_for(plan)
             if reference is not None:
@@ -388,9 +394,9 @@ class EndpointMpc:
         return self._rollout(a_p[idx], h, x)
 
     def _reference_for(self, plan: StepPlan) -> ReferenceFn | None:
+        if self.settings.mode == 'tracking':
+            return self.reference  # the capture frames (required in tracking mode)
         kind = self.settings.tracking_reference
-        if kind == 'mocap' or (kind != 'linear' and self.reference is not None):
-            return self.reference
         if kind == 'linear':
             return _linear_reference
         if plan.index not in self._ballistic:

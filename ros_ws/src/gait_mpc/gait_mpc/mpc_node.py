@@ -26,7 +26,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 
-from gait_contract.errors import GaitInputError
 from gait_contract.joints import (
     SEGMENTS,
     coordinates_from_segments,
@@ -106,14 +105,12 @@ class MpcNode:
         reference = None
         if self.settings.mode == 'tracking':
             params = config.parameters()
-            try:
-                reference = mocap_reference(
-                    str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
-                    first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
-                    shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
-            except GaitInputError as err:
-                ctx.log('error', f'tracking mode without a mocap reference: {err}')
-            ctx.log('info', 'mode=tracking: the MPC tracks the captured frames (not predictive)')
+            reference = mocap_reference(
+                str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
+                first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
+                shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
+            ctx.log('info', 'mode=tracking: the MPC tracks the captured frames on every '
+                            'coordinate (not predictive)')
         self.mpc = EndpointMpc(model, self.settings, reference=reference)
         self.rate_hz = self.settings.rate_hz
         self._plans: dict[int, StepPlan] = {}

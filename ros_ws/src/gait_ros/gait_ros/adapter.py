@@ -101,9 +101,19 @@ class RosContext:
     def create_subscription(self, topic: Topic, callback: Callable[[Any], None]) -> None:
         """``Node.create_subscription``; ``callback`` gets ``from_message(msg)``."""
         convert, msg_type = self._from_message, topic.msg_type
+        logger = self._logger
+
+        def on_message(msg: Any) -> None:
+            try:
+                record = convert(msg, msg_type)
+            except (ValueError, TypeError) as err:  # a malformed message from outside
+                logger.warning(f'{topic.name}: message dropped ({err})',
+                               throttle_duration_sec=5.0)
+                return
+            callback(record)
+
         self._node.create_subscription(
-            RCLPY_TYPES.msg_class(msg_type), topic.name,
-            lambda msg: callback(convert(msg, msg_type)), to_rclpy_qos(topic.qos))
+            RCLPY_TYPES.msg_class(msg_type), topic.name, on_message, to_rclpy_qos(topic.qos))
 
     def create_raw_subscription(
         self, topic: Topic, callback: Callable[[bytes, int], None]

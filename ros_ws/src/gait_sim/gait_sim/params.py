@@ -199,6 +199,8 @@ def load_parameters(
         tree = yaml.safe_load(path.read_text(encoding='utf-8'))
     except OSError as err:
         raise GaitInputError(f'{path}: cannot read parameter file ({err.strerror})') from None
+    except UnicodeDecodeError:
+        raise GaitInputError(f'{path}: not a text file (expected a YAML parameter file)') from None
     except yaml.YAMLError as err:
         raise GaitInputError(f'{path}: not valid YAML ({err})'.replace('\n', ' ')) from None
     if tree is None:

@@ -75,10 +75,10 @@ def _validate(req: RunRequest) -> None:
 
 
 def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[str, dict[str, Any]]:
-    """Per-node parameters: capture's subject < config file < command line < overrides.
+    """Per-node parameters: config file < capture's subject < command line < overrides.
 
     With ``--mocap``, the subject's height and thigh/shin lengths come from the file's skeleton
-    (``gait_mocap.playback.subject_parameters``) unless the config file sets them. Command-line
+    (``gait_mocap.playback.subject_parameters``), as the launch file does. Command-line
     values go to every node that declares the parameter (``subject.mass_kg``,
     ``subject.height_m``, ``mocap_file``, ``steps``, ``mode``), so all nodes see one subject.
     """
@@ -102,8 +102,8 @@ def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[st
     for cls in node_classes:
         declared = cls.PARAMETERS
         mine = params.setdefault(cls.NAME, {})
-        mine.update({k: v for k, v in subject.items() if k in declared})
         mine.update(from_file.get(cls.NAME, {}))
+        mine.update({k: v for k, v in subject.items() if k in declared})
         mine.update({k: v for k, v in cli.items() if k in declared})
         mine.update(req.overrides.get(cls.NAME, {}))
     params.setdefault('recorder', {})['output_dir'] = str(Path(req.out_dir) / 'bag')
@@ -151,7 +151,11 @@ def run_pipeline(
         raise GaitInputError(f'{bag_dir}: exists already; choose another --out')
     classes = graph_node_classes()
     params = build_parameters(req, classes)
-    out_dir.mkdir(parents=True, exist_ok=True)
+    try:
+        out_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise GaitInputError(f'--out {out_dir}: cannot create the directory ({err.strerror})'
+                             ) from None
 
     runtime = LocalRuntime(parameters=params, paced=req.paced, rate=req.rate)
     interrupted = False
