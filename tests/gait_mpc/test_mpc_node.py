@@ -5,7 +5,6 @@ from __future__ import annotations
 import mpc_cases as cases
 import numpy as np
 import pytest
-from mpc_fake_context import Bus, FakeContext
 
 from gait_contract.joints import SEGMENTS, TORQUES, segments_from_coordinates
 from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND
@@ -20,6 +19,7 @@ from gait_contract.topics import (
 from gait_contract.topics import MPC_DIAGNOSTICS as MPC_DIAGNOSTICS_TOPIC
 from gait_mpc.mpc_node import MpcNode
 from gait_plant.plant_node import PlantNode
+from tests.fake_context import Bus, FakeContext
 
 FAST = {'mpc.knots': 6, 'mpc.jit': False}
 

@@ -6,7 +6,6 @@ import dataclasses
 
 import numpy as np
 import pytest
-from plant_fake_context import Bus, FakeContext
 
 from gait_contract.joints import SEGMENTS, Stance, segments_from_coordinates, torques_from_inputs
 from gait_contract.layouts import TORQUE_COMMAND
@@ -15,6 +14,7 @@ from gait_contract.topics import MPC_TORQUE_COMMAND, PLANT_MARKERS, PLANT_SEGMEN
 from gait_model.config import ModelConfig
 from gait_plant.plant import Plant
 from gait_plant.plant_node import LEG_OFFSET_M, PlantNode
+from tests.fake_context import Bus, FakeContext
 
 Z0 = np.array([0.05, 0.0, -0.1, 0.05, -0.4])
 PLAN0 = StepPlan(0, Stance.RIGHT, 0.0, 0.05, 0.0, Z0, Z0, np.zeros(5), np.zeros(5))
