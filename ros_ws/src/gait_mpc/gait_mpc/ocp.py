@@ -52,6 +52,9 @@ ACC_SCALE = 30.0
 """Accelerations are decision variables in units of 30 rad/s^2 (problem scaling)."""
 RATE_SCALE = 3.0
 """Rates are decision variables in units of 3 rad/s."""
+CFLAGS = ('-O1', '-fPIC', '-shared')
+"""Compiler flags of the compiled NLP: -O1 builds in ~25 s where -O2 takes 2-5 min, and
+solves as fast (docs/bench.md)."""
 DEFECT_SCALE = 1e-2
 """Dynamics defects are scaled by 1/(0.01 rad)."""
 N_CONSTS = 25 + 5 + 2 + 5
@@ -402,13 +405,14 @@ class EndpointOcp:
                 # the user's directory is never touched.
                 with contextlib.chdir(tmp):
                     probe.generate_dependencies('nlp.c', {'with_header': False})
-                digest = hashlib.sha256(src.read_bytes() + plugin.encode()).hexdigest()[:20]
+                digest = hashlib.sha256(src.read_bytes() + plugin.encode()
+                                        + ' '.join(CFLAGS).encode()).hexdigest()[:20]
                 library = cache / f'endpoint_{digest}.so'
                 if library.exists():
                     return library
                 out = Path(tmp) / 'nlp.so'
                 cc = os.environ.get('CC', 'gcc')
-                subprocess.run([cc, '-O2', '-fPIC', '-shared', str(src), '-o', str(out)],
+                subprocess.run([cc, *CFLAGS, str(src), '-o', str(out)],
                                check=True, capture_output=True)
                 os.replace(out, library)
                 return library

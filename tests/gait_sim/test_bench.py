@@ -1,0 +1,115 @@
+"""``gait-sim bench``: the JSON of a tiny --quick run, and one-line errors for bad arguments."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import pytest
+
+from gait_sim import bench
+from gait_sim.cli.main import main
+
+
+@pytest.fixture(scope='module')
+def quick(tmp_path_factory):
+    pytest.importorskip('do_mpc')
+    out = tmp_path_factory.mktemp('bench') / 'bench.json'
+    assert main(['bench', '--quick', '--out', str(out), '--no-progress']) == 0
+    return out, json.loads(out.read_text())
+
+
+def _ordered(stats):
+    return 0 < stats['p50'] <= stats['p99'] <= stats['max'] and math.isfinite(stats['max'])
+
+
+def test_quick_bench_has_the_required_keys(quick):
+    _, result = quick
+    for key in bench.REQUIRED_KEYS:
+        assert key in result, key
+    assert result['quick'] is True
+    assert _ordered(result['mpc_solve_ms'])
+    assert 0 < result['realtime_factor'] < math.inf
+    for name in ('do_mpc', 'casadi_ipopt'):
+        entry = result['baseline'][name]
+        assert entry['solve_ms_p50'] > 0 and entry['ratio'] > 0
+        # ratio = baseline / ours, as the JSON says
+        assert entry['ratio'] == pytest.approx(
+            entry['solve_ms_p50'] / result['baseline']['ours']['solve_ms_p50'])
+    mach = result['machine']
+    assert mach['cores'] >= 1 and mach['python'] and mach['casadi'] and mach['cpu_model']
+    assert 'OPENBLAS_NUM_THREADS' in mach['env']
+
+
+def test_quick_bench_values_are_sane(quick):
+    out, result = quick
+    # the same NLPs: IPOPT on our formulation and do-mpc agree with plain CasADi + IPOPT
+    agree = result['agreement']
+    assert agree['do_mpc']['plan_torque_max_abs_nm'] < 1e-3
+    assert agree['ours_ipopt']['plan_torque_max_abs_nm'] < 1e-3
+    assert agree['ours']['plan_torque_max_abs_nm'] < 5.0  # FATROP at its looser tolerance
+    misses = result['deadline_misses']
+    assert set(misses) == {'100', '200'}
+    for rate, m in misses.items():
+        assert 0 <= m['count'] <= m['solves'] and m['deadline_ms'] == pytest.approx(
+            1e3 / float(rate))
+    # one step at 200 Hz has about twice the solves of 100 Hz
+    assert misses['200']['solves'] == pytest.approx(2 * misses['100']['solves'], abs=2)
+    horizon = result['scaling']['horizon']
+    assert [p['knots'] for p in horizon] == list(bench.QUICK.knots)
+    assert all(_ordered(p['solve_ms']) for p in horizon)
+    assert [p['rate_hz'] for p in result['scaling']['rate']] == [100.0, 200.0]
+    png = out.with_name('bench_scaling.png')
+    assert png.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
+    assert result['plot'] == png.name
+
+
+def test_tables_render_the_result(quick):
+    _, result = quick
+    text = bench.format_table(result)
+    assert 'MPC solve ms' in text and 'do_mpc' in text
+    md = bench.markdown_tables(result)
+    assert md.count('| 4 |') >= 1 and '| do_mpc |' in md
+
+
+@pytest.mark.parametrize('argv', [
+    ['--samples', '0'],
+    ['--repeats', 'x'],
+    ['--trial', 'no/such/file.bvh'],
+])
+def test_bad_arguments_exit_2(argv, capsys):
+    with pytest.raises(SystemExit) as err:
+        main(['bench', *argv])
+    assert err.value.code == 2
+    assert 'error' in capsys.readouterr().err
+
+
+@pytest.mark.parametrize('target', ['dir', 'txt'])
+def test_bad_out_is_one_line_exit_2(target, tmp_path, capsys):
+    out = tmp_path if target == 'dir' else tmp_path / 'bench.txt'
+    assert main(['bench', '--quick', '--out', str(out), '--no-progress']) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and err[0].startswith('gait-sim: error: --out')
+
+
+def test_bad_config_is_a_one_line_error():
+    with pytest.raises(bench.GaitInputError, match=r'mpc\.knots'):
+        bench.run_bench(bench.BenchConfig(mpc={'mpc.knots': 0}), progress=False)
+    with pytest.raises(bench.GaitInputError, match='rate'):
+        bench.run_bench(bench.BenchConfig(rates_hz=(0.0,)), progress=False)
+
+
+def test_missing_shared_trial_is_skipped_with_a_note(monkeypatch):
+    monkeypatch.setattr(bench, 'find_shared_trial', lambda *a, **k: None)
+    notes: list[str] = []
+    assert bench._resolve_trials(bench.BenchConfig(), notes) == (None,)
+    assert notes and 'skipped' in notes[0]
+
+
+def test_without_out_the_json_goes_to_stdout(quick, monkeypatch, capsys):
+    _, result = quick
+    monkeypatch.setattr(bench, 'run_bench', lambda config, **kw: result)
+    assert main(['bench', '--quick', '--no-progress', '--markdown']) == 0
+    captured = capsys.readouterr()
+    assert json.loads(captured.out)['mpc_solve_ms'] == result['mpc_solve_ms']
+    assert 'MPC solve ms' in captured.err and '| knots N |' in captured.err
