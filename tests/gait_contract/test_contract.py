@@ -52,3 +52,11 @@ def test_topic_names_unique_and_step_plan_latched():
     assert len(names) == len(set(names))
     assert topics.STEP_PLAN.qos.transient_local
     assert topics.topic_by_name('/plant/segment_angles').msg_type == topics.JOINT_STATE
+
+
+@pytest.mark.parametrize('index, value', [(2, np.nan), (3, 0.0), (3, -0.5), (7, np.inf)])
+def test_step_plan_from_array_refuses_what_no_step_can_be(index, value):
+    arr = StepPlan(0, Stance.RIGHT, 0.0, 0.6, 0.1, *np.zeros((4, 5))).to_array()
+    arr[index] = value
+    with pytest.raises(ValueError):
+        StepPlan.from_array(arr)

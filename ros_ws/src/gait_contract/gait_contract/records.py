@@ -169,10 +169,18 @@ class StepPlan:
 
     @classmethod
     def from_array(cls, data: object) -> StepPlan:
-        """Inverse of ``to_array``; ``ValueError`` on a wrong length."""
+        """Inverse of ``to_array``, validating what arrives from outside.
+
+        Raises:
+            ValueError: wrong length, a non-finite value, or a duration <= 0.
+        """
         arr = np.asarray(data, dtype=float).reshape(-1)
         if arr.size != STEP_PLAN.size:
             raise ValueError(f'step plan has {arr.size} values, expected {STEP_PLAN.size}')
+        if not np.all(np.isfinite(arr)):
+            raise ValueError(f'step plan {arr[0]:g} has non-finite values')
+        if arr[3] <= 0:
+            raise ValueError(f'step plan {arr[0]:g} has duration {arr[3]:g} s (expected > 0)')
         n = N_COORDINATES
         return cls(
             index=int(arr[0]), stance=Stance(int(arr[1])), t_start_s=float(arr[2]),

@@ -139,9 +139,6 @@ class MpcNode:
         except (ValueError, AttributeError, TypeError) as err:
             self._warn_once('plan', f'ignoring a malformed step plan: {err}')
             return
-        if not (np.all(np.isfinite(plan.to_array())) and plan.duration_s > 0):
-            self._warn_once('plan', f'ignoring step plan {plan.index}: non-finite values')
-            return
         self._plans[plan.index] = plan
         self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
 

@@ -123,10 +123,6 @@ class PlantNode:
         except (ValueError, AttributeError, TypeError) as err:
             self._warn_once('plan', f'ignoring a malformed step plan: {err}')
             return
-        if not (np.isfinite(plan.t_start_s) and np.isfinite(plan.duration_s)
-                and plan.duration_s > 0 and np.all(np.isfinite(plan.to_array()))):
-            self._warn_once('plan', f'ignoring step plan {plan.index}: non-finite values')
-            return
         self._plans[plan.index] = plan
         self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
         if not self.started:

@@ -67,9 +67,6 @@ class ReferenceNode:
             self._warn_once(-1, 'decode', f'ignoring malformed step plans: {err}')
             self.skipped_plans += 1
             return
-        if not (np.isfinite(plan.t_start_s) and np.isfinite(plan.duration_s)):
-            self._warn_once(plan.index, 'time', f'step {plan.index}: non-finite start/duration')
-            return
         # A re-sent plan (latched topic) replaces the earlier one with the same index.
         for i, old in enumerate(self._plans):
             if old.index == plan.index:
