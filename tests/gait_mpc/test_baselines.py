@@ -132,15 +132,18 @@ def test_three_formulations_give_the_same_torques(case, bounds):
         assert np.abs(hip).max() <= 15.0 + 1e-4
 
 
-def test_fast_rollout_builds_the_same_initial_guess(case):
+def test_rollout_torques_equal_the_inverse_dynamics_knot_by_knot(case):
     model, _ = case
-    s = TIGHT.replace(solver='fatrop')
-    slow, fast = EndpointMpc(model, s), bl.FastRolloutMpc(model, s)
+    mpc = EndpointMpc(model, TIGHT.replace(solver='fatrop'))
     rng = np.random.default_rng(1)
     a = rng.uniform(-20, 20, (KNOTS, 5))
     h = rng.uniform(0.01, 0.1, KNOTS)
     x = np.concatenate([rng.uniform(-0.5, 0.5, 5), rng.uniform(-2, 2, 5)])
-    np.testing.assert_allclose(fast._rollout(a, h, x), slow._rollout(a, h, x), atol=1e-9)
+    _, z, dz, w = mpc.ocp.layout.unpack(mpc._rollout(a, h, x), mpc.ocp.torque_scale)
+    for k in range(KNOTS):  # oracle: the double-integrator step and f_inverse per knot
+        np.testing.assert_allclose(z[k + 1], z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k])
+        q = np.array(model.f_inverse(z[k], dz[k], a[k])).reshape(-1)
+        np.testing.assert_allclose(w[k + 1], mpc.ocp.cinv @ q, atol=1e-9)
 
 
 def test_sqp_prototypes_keep_a_converged_solution_and_gauss_newton_converges(case):

@@ -31,7 +31,7 @@ the NLP saw: state, previous torque, targets, grid, weights, reference, bounds, 
 guess) and replayed through all three with ``OursSolver``, ``TextbookIpopt`` and
 ``DoMpcBaseline``; ``agreement`` compares their torques.
 
-The speed prototypes of the benchmark are here too (``FastRolloutMpc``, ``rti_solver``,
+The speed prototypes of the benchmark are here too (``rti_solver``,
 ``gauss_newton_solver``, ``SwappedSolverMpc``), measured by ``gait_sim.bench``; the changes
 they suggest for ``gait_mpc`` are in ``ros_ws/src/gait_sim/BENCH.md``.
 """
@@ -65,7 +65,6 @@ from gait_mpc.ocp import (
 __all__ = [
     'BaselineSolution',
     'DoMpcBaseline',
-    'FastRolloutMpc',
     'InstanceRecorder',
     'OcpInstance',
     'OursSolver',
@@ -797,38 +796,6 @@ class SwappedSolverMpc:
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._mpc, name)
-
-
-class FastRolloutMpc(EndpointMpc):
-    """``EndpointMpc`` with its per-solve Python work vectorised (a prototype for gait_mpc).
-
-    The profile of a closed loop shows about 2-3 ms of every solve outside the solver: the
-    initial guess re-integrates the shifted plan and evaluates ``f_inverse`` once per knot
-    from Python (``_rollout``), and the bounds evaluate ``f_swing_ankle`` several times.
-    Here the rollout is one call of a CasADi function mapped over the knots.
-    """
-
-    def __init__(self, model: Any, settings: Any, reference: Any = None) -> None:
-        super().__init__(model, settings, reference=reference)
-        n = settings.knots
-        f = self._f_inv.map(n)
-        zs, dzs, acc = ca.SX.sym('z', _NZ, n), ca.SX.sym('dz', _NZ, n), ca.SX.sym('a', _NZ, n)
-        cinv = ca.DM(self.ocp.cinv)
-        self._f_torques_map = ca.Function('rollout_torques', [zs, dzs, acc],
-                                          [ca.mtimes(cinv, f(zs, dzs, acc))]).expand()
-
-    def _rollout(self, a: NDArray, h: NDArray, x: NDArray) -> NDArray[np.float64]:
-        n = len(h)
-        z = np.empty((n + 1, _NZ))
-        dz = np.empty_like(z)
-        z[0], dz[0] = x[:_NZ], x[_NZ:]
-        for k in range(n):
-            z[k + 1] = z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k]
-            dz[k + 1] = dz[k] + h[k] * a[k]
-        w = np.empty((n + 1, N_ACTUATED))
-        w[0] = np.zeros(N_ACTUATED) if self._w_prev is None else self._w_prev[:N_ACTUATED]
-        w[1:] = np.array(self._f_torques_map(z[:-1].T, dz[:-1].T, np.asarray(a).T)).T
-        return self.ocp.layout.pack(a, z, dz, w, self.ocp.torque_scale)
 
 
 def summarise(values: Sequence[float]) -> dict[str, float]:

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -135,6 +136,13 @@ class EndpointMpc:
         self.reference = reference
         self._f_sw = model.f_swing_ankle
         self._f_inv = model.f_inverse
+        # Torques of a whole rollout in one call: inverse dynamics mapped over the knots,
+        # then the actuated map (the initial guess is built every solve).
+        n = settings.knots
+        zs, dzs, acc = (ca.SX.sym(name, N_COORDINATES, n) for name in ('z', 'dz', 'a'))
+        self._f_torques_map = ca.Function(
+            'rollout_torques', [zs, dzs, acc],
+            [ca.mtimes(ca.DM(self.ocp.cinv), model.f_inverse.map(n)(zs, dzs, acc))]).expand()
         lo, hi = settings.torque_bounds()
         self._tau_lo = np.array(lo)
         self._tau_hi = np.array(hi)
@@ -378,9 +386,7 @@ class EndpointMpc:
             dz[k + 1] = dz[k] + h[k] * a[k]
         w = np.empty((n + 1, N_ACTUATED))
         w[0] = np.zeros(N_ACTUATED) if self._w_prev is None else self._w_prev[:N_ACTUATED]
-        for k in range(n):
-            q = np.array(self._f_inv(z[k], dz[k], a[k])).reshape(-1)
-            w[k + 1] = ocp.cinv @ q
+        w[1:] = np.array(self._f_torques_map(z[:-1].T, dz[:-1].T, np.asarray(a).T)).T
         return ocp.layout.pack(a, z, dz, w, ocp.torque_scale)
 
     def _shifted(self, prev: dict[str, Any], t_s: float, tau: NDArray, h: NDArray,

@@ -82,7 +82,7 @@ class BenchConfig:
     """(at most 2 from N = 100 on: plain CasADi + IPOPT takes ~20 s per solve there)"""
     """NLPs per horizon length replayed by the baselines (0: none)."""
     scaling_baselines: tuple[str, ...] = ('casadi_ipopt', 'do_mpc')
-    variants: tuple[str, ...] = ('default', 'fast_rollout', 'fatrop_tol_1e-3', 'gn_sqp_3')
+    variants: tuple[str, ...] = ('default', 'fatrop_tol_1e-3', 'gn_sqp_3')
     """Speed variants measured against the IPOPT reference (empty: skip the stage)."""
     quick: bool = False
 
@@ -432,10 +432,9 @@ def _side_by_side(groups: Sequence[tuple[Any, Any, list[Any]]], names: Sequence[
 
 
 # --------------------------------------------------------------------------- stage 5
-VARIANTS = ('default', 'fast_rollout', 'fatrop_tol_1e-3', 'gn_sqp_3', 'gn_sqp_2', 'rti_hpipm')
-"""Speed variants: ``default`` (the configuration under test), ``fast_rollout``
-(``gait_mpc.baselines.FastRolloutMpc``: vectorised initial guess), ``fatrop_tol_1e-3`` (a
-looser FATROP, on top of fast_rollout; an iteration cap instead is not usable: FATROP's
+VARIANTS = ('default', 'fatrop_tol_1e-3', 'gn_sqp_3', 'gn_sqp_2', 'rti_hpipm')
+"""Speed variants: ``default`` (the configuration under test), ``fatrop_tol_1e-3`` (a
+looser FATROP; an iteration cap instead is not usable: FATROP's
 iteration-limit return is counted as a failure and the plan held), ``gn_sqp_3`` and
 ``gn_sqp_2`` (Gauss-Newton SQP with HPIPM QPs, 3 or 2 iterations per control step, no JIT),
 ``rti_hpipm`` (exact-Hessian SQP, one iteration). The SQP variants presolve each step with
@@ -443,27 +442,20 @@ the full solver (``SwappedSolverMpc``)."""
 
 
 def _variant_mpc(name: str, model: Any, settings: Any) -> Any:
-    from gait_mpc.baselines import (
-        FastRolloutMpc,
-        SwappedSolverMpc,
-        gauss_newton_solver,
-        rti_solver,
-    )
+    from gait_mpc.baselines import SwappedSolverMpc, gauss_newton_solver, rti_solver
     from gait_mpc.endpoint_mpc import EndpointMpc
 
     if name == 'ipopt_reference':
         return EndpointMpc(model, settings.replace(solver='ipopt', tol=1e-8, jit=False))
     if name == 'default':
         return EndpointMpc(model, settings)
-    if name == 'fast_rollout':
-        return FastRolloutMpc(model, settings)
     if name == 'fatrop_tol_1e-3':
-        return FastRolloutMpc(model, settings.replace(tol=1e-3))
+        return EndpointMpc(model, settings.replace(tol=1e-3))
     if name.startswith('gn_sqp_'):
-        mpc = FastRolloutMpc(model, settings)
+        mpc = EndpointMpc(model, settings)
         return SwappedSolverMpc(mpc, gauss_newton_solver(mpc.ocp, iterations=int(name[7:])))
     if name == 'rti_hpipm':
-        mpc = FastRolloutMpc(model, settings)
+        mpc = EndpointMpc(model, settings)
         return SwappedSolverMpc(mpc, rti_solver(mpc.ocp, 'hpipm'))
     raise ValueError(name)
 
