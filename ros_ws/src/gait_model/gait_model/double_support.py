@@ -1,0 +1,498 @@
+"""Double support of the planar 5-link biped: a trailing foot pivoting about its toe (issue 7).
+
+Model (see ``ros_ws/src/gait_mpc/DOUBLE_SUPPORT.md``). In double support the new stance leg
+(index 1) has just landed: its ankle is pinned at the origin, exactly as in the seed's single
+support model (``gait_model.dynamics``; coordinates ``z = [psi, alpha1, alpha2, beta1, beta2]``,
+rad, ``gait_contract.joints``). The trailing leg (index 2) stands on a *massless rigid foot*
+of length ``lf`` (``FootGeometry``) from its ankle to a toe contact point ``p`` that is fixed
+on the ground until toe off. The foot pivots freely about ``p``, so the trailing ankle can
+rise as the heel lifts (the foot rolls over the toes). Eliminating the (massless) foot angle
+leaves one holonomic constraint on ``z``::
+
+    c(z; p) = |a2(z) - p| - lf = 0
+
+with ``a2`` the trailing (swing-index) ankle of the pinned model. The foot transmits a force
+``F`` from the ground to the shin at the ankle; its moment balance about the toe gives
+
+    F = lam n + (P2 / lf) t,   n = (a2 - p) / |a2 - p|,   t = (-n_y, n_x),
+
+``lam`` (N, > 0 = compressive) being the Lagrange multiplier of ``c`` and ``P2`` the trailing
+ankle torque (``gait_contract.joints``: the shin exerts ``P2`` on the foot). ``F`` is also the
+ground reaction at the toe (the foot is massless). The equations of motion are
+
+    B(z) z'' + h(z, z') = Cds(z; p) w + G(z; p)^T lam,     G = dc/dz = n^T J2,
+
+with ``w = [u1, u2, q1, q2, P1, P2]`` (N·m, order ``INPUTS``) and ``Cds`` the seed's ``C`` with
+the ``P2`` column extended by the foot: ``C[:, P2] + J2^T t / lf``. The stance-ankle ground
+reaction follows from the linear momentum, ``R1 = M (a_com + g e_y) - F``.
+
+Everything is derived from the existing Lagrangian (``BipedModel``: ``f_mass_matrix``,
+``f_bias``, ``f_input_matrix``, ``f_swing_ankle``, ``f_com``); nothing is re-derived here.
+Forward dynamics solve the index-1 KKT system (with optional Baumgarte stabilisation);
+inverse dynamics take the multiplier ``lam`` and ``P2`` as given (double support is
+over-actuated: 6 torques and 1 multiplier for 5 equations).
+
+Heel strike (``heel_strike``): the transition from single support into the next step's
+double support, either ``'relabel'`` (the seed's velocity continuity, then the rates projected
+onto the new toe constraint in the kinetic-energy metric) or ``'impact'`` (a rigid, perfectly
+inelastic impact of the landing foot in the free-hip form with the post-impact contacts
+enforced: new stance ankle at rest and the trailing foot on its toe).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import casadi as ca
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from gait_contract.joints import N_COORDINATES, N_INPUTS
+from gait_model.anthropometry import SubjectError
+from gait_model.dynamics import BipedModel, relabel
+
+__all__ = [
+    'BALL_REACH_FRACTION',
+    'HEEL_STRIKE_MODES',
+    'MAX_LIFT',
+    'MIN_LIFT',
+    'TOE_TIP_REACH_FRACTION',
+    'DoubleSupportModel',
+    'FootGeometry',
+    'HeelStrike',
+    'build_double_support',
+    'contact_impact',
+    'heel_strike',
+]
+
+HEEL_STRIKE_MODES: tuple[str, ...] = ('relabel', 'impact')
+"""``'relabel'``: velocity continuity (seed) plus projection onto the new contact;
+``'impact'``: rigid-impact map (impulsive reactions, inelastic)."""
+
+MIN_LIFT = 0.1
+"""Smallest trailing-ankle height above its toe point at a phase start (foot lengths)."""
+MAX_LIFT = 0.9
+"""Largest trailing-ankle height above its toe point at a phase start (foot lengths)."""
+
+_NZ = N_COORDINATES
+_P2 = 5
+"""Column of ``P2`` in ``w`` (order ``INPUTS``)."""
+
+# Drillis & Contini (1966), as tabulated by Winter (2009, fig. 4.1): foot length 0.152 H,
+# ankle height 0.039 H. The ankle is taken 0.23 and the metatarsal heads 0.73 foot lengths
+# from the heel.
+_FOOT_LENGTH_FRACTION = 0.152
+_ANKLE_HEIGHT_FRACTION = 0.039
+BALL_REACH_FRACTION = 0.5
+"""Ankle to the ball of the foot, in foot lengths (horizontal, foot flat)."""
+TOE_TIP_REACH_FRACTION = 0.77
+"""Ankle to the toe tip, in foot lengths (horizontal, foot flat)."""
+
+
+@dataclass(frozen=True)
+class FootGeometry:
+    """The trailing leg's foot: a massless rigid link from the ankle to the toe contact.
+
+    Attributes:
+        length_m: ankle joint to the toe contact point (ball of the foot) (m).
+        ankle_height_m: ankle joint above the ground with the foot flat (m); the trailing
+            ankle may not come lower above the ground line (heel on the ground).
+    """
+
+    length_m: float
+    ankle_height_m: float
+
+    def __post_init__(self) -> None:
+        lf, ha = float(self.length_m), float(self.ankle_height_m)
+        if not (math.isfinite(lf) and math.isfinite(ha) and 0.0 < ha < lf <= 0.5):
+            raise SubjectError(
+                f'foot geometry length {lf:g} m, ankle height {ha:g} m: expected '
+                '0 < ankle height < length <= 0.5 m')
+
+    @property
+    def flat_reach_m(self) -> float:
+        """Horizontal ankle-to-toe distance with the foot flat (m)."""
+        return math.sqrt(self.length_m**2 - self.ankle_height_m**2)
+
+    @property
+    def flat_offset(self) -> NDArray[np.float64]:
+        """Toe point minus ankle with the foot flat, ``[reach, -ankle height]`` (m)."""
+        return np.array([self.flat_reach_m, -self.ankle_height_m])
+
+    @classmethod
+    def from_height(cls, height_m: float, reach_fraction: float = BALL_REACH_FRACTION
+                    ) -> FootGeometry:
+        """Anthropometric default for a subject of ``height_m`` (m).
+
+        Foot length 0.152 H and ankle height 0.039 H (Drillis & Contini, in Winter 2009);
+        the toe contact ``reach_fraction`` foot lengths in front of the ankle: 0.5 = the ball
+        of the foot (metatarsal heads, default), ``TOE_TIP_REACH_FRACTION`` = the toe tip.
+        """
+        h = float(height_m)
+        reach = float(reach_fraction) * _FOOT_LENGTH_FRACTION * h
+        ha = _ANKLE_HEIGHT_FRACTION * h
+        return cls(length_m=math.hypot(reach, ha), ankle_height_m=ha)
+
+
+@dataclass(frozen=True)
+class HeelStrike:
+    """Result of ``heel_strike``: the new step's state and what the transition did.
+
+    Attributes:
+        z: angles after the transition, new stance labels (rad), shape (5,).
+        dz: rates after the transition, new stance labels (rad/s), shape (5,).
+        toe: the trailing toe point of the new double support, relative to the new stance
+            ankle (m), shape (2,); ``None`` when no double support follows.
+        impulse: impulses (N·s): ``[new stance ankle x, y, trailing toe (along the foot)]``
+            (the last one 0 without double support); zeros for ``'relabel'`` without
+            projection.
+        energy_loss_j: kinetic energy lost (J, >= 0 for an impact).
+        dz_change: largest absolute change of a rate beyond relabelling (rad/s).
+    """
+
+    z: NDArray[np.float64]
+    dz: NDArray[np.float64]
+    toe: NDArray[np.float64] | None
+    impulse: NDArray[np.float64]
+    energy_loss_j: float
+    dz_change: float
+
+
+def _vec(v: ArrayLike, n: int, name: str) -> NDArray[np.float64]:
+    arr = np.asarray(v, dtype=float).reshape(-1)
+    if arr.size != n:
+        raise ValueError(f'{name} must have {n} values, got {arr.size}')
+    return arr
+
+
+class DoubleSupportModel:
+    """Closed-chain double-support dynamics of one subject (CasADi functions, build once).
+
+    Args:
+        model: the subject's ``BipedModel`` (pinned single support and free-hip form).
+        foot: the trailing foot.
+
+    Attributes (``casadi.Function``, SX inside; ``p`` = toe point (m, relative to the stance
+    ankle), shape (2,)):
+        f_constraint: ``(z, p) -> c`` (m), ``|a2 - p| - lf``.
+        f_constraint_jacobian: ``(z, p) -> G`` (1x5) (m/rad).
+        f_constraint_bias: ``(z, dz, p) -> dG/dt dz`` (m/s^2).
+        f_constraint_rate: ``(z, dz, p) -> G dz`` (m/s).
+        f_input_matrix: ``(z, p) -> Cds`` (5x6), columns ``INPUTS``.
+        f_toe_force: ``(z, lam, P2, p) -> F`` (2,) ground reaction at the toe (N).
+        f_forward: ``(z, dz, w, p, omega) -> [ddz (5), lam (1)]``: KKT solve; ``omega``
+            (1/s) is the Baumgarte rate (``G ddz = -bias - 2 omega c' - omega^2 c``), 0 = none.
+        f_inverse: ``(z, dz, ddz, lam, P2, p) -> w`` (6,) joint torques (N·m) with the given
+            multiplier ``lam`` (N) and trailing ankle torque ``P2`` (N·m).
+        f_stance_force: ``(z, dz, ddz, lam, P2, p) -> R1`` (2,) ground reaction on the stance
+            ankle (N).
+        f_ode: ``(x[10], w[6], p, omega) -> dx[10]``.
+        f_com_acceleration: ``(z, dz, ddz) -> a_com`` (2,) whole-body COM acceleration
+            (m/s^2); the stance-ankle reaction is ``M (a_com + g e_y) - F``.
+    """
+
+    def __init__(self, model: BipedModel, foot: FootGeometry) -> None:
+        self.model = model
+        self.foot = foot
+        self.params = model.params
+        self._build()
+
+    # ------------------------------------------------------------------ construction
+    def _build(self) -> None:
+        m = self.model
+        lf = self.foot.length_m
+        z = ca.SX.sym('z', _NZ)
+        dz = ca.SX.sym('dz', _NZ)
+        ddz = ca.SX.sym('ddz', _NZ)
+        w = ca.SX.sym('w', N_INPUTS)
+        p = ca.SX.sym('p', 2)
+        lam = ca.SX.sym('lam')
+        P2 = ca.SX.sym('P2')
+        omega = ca.SX.sym('omega')
+        x = ca.SX.sym('x', 2 * _NZ)
+
+        B = m.f_mass_matrix(z)
+        h = m.f_bias(z, dz)
+        C6 = m.f_input_matrix(z)[:, :N_INPUTS]
+        a2 = m.f_swing_ankle(z)
+        J2 = ca.jacobian(a2, z)
+        d = a2 - p
+        dist = ca.sqrt(ca.dot(d, d))
+        n = d / dist
+        t = ca.vertcat(-n[1], n[0])
+        c = dist - lf
+        G = ca.jacobian(c, z)
+        rate = ca.mtimes(G, dz)
+        bias = ca.jtimes(rate, z, dz)
+        Cds = ca.horzcat(C6[:, :_P2], C6[:, _P2] + ca.mtimes(J2.T, t) / lf)
+        F = lam * n + (P2 / lf) * t
+
+        kkt = ca.blockcat([[B, -G.T], [G, ca.SX.zeros(1, 1)]])
+        rhs = ca.vertcat(ca.mtimes(Cds, w) - h,
+                         -bias - 2.0 * omega * rate - omega**2 * c)
+        sol = ca.solve(kkt, rhs)
+        w_full = ca.vertcat(ca.SX.zeros(_P2), P2)
+        Q = ca.mtimes(B, ddz) + h - ca.mtimes(G.T, lam) - ca.mtimes(Cds, w_full)
+        c5inv = ca.DM(np.linalg.inv(np.asarray(m.f_input_matrix(np.zeros(_NZ)))[:, :_P2]))
+        w_inv = ca.vertcat(ca.mtimes(c5inv, Q), P2)
+
+        com = m.f_com(z)
+        Jc = ca.jacobian(com, z)
+        a_com = ca.mtimes(Jc, ddz) + ca.jtimes(ca.mtimes(Jc, dz), z, dz)
+        R1 = self.params.M * (a_com + ca.vertcat(0.0, self.params.g)) - F
+        self.f_com_acceleration = ca.Function('com_acceleration', [z, dz, ddz], [a_com],
+                                              ['z', 'dz', 'ddz'], ['a'])
+
+        self.f_constraint = ca.Function('ds_c', [z, p], [c], ['z', 'p'], ['c'])
+        self.f_constraint_jacobian = ca.Function('ds_G', [z, p], [G], ['z', 'p'], ['G'])
+        self.f_constraint_bias = ca.Function('ds_bias', [z, dz, p], [bias],
+                                             ['z', 'dz', 'p'], ['gamma'])
+        self.f_constraint_rate = ca.Function('ds_rate', [z, dz, p], [rate],
+                                             ['z', 'dz', 'p'], ['dc'])
+        self.f_input_matrix = ca.Function('ds_C', [z, p], [Cds], ['z', 'p'], ['C'])
+        self.f_toe_force = ca.Function('ds_toe_force', [z, lam, P2, p], [F],
+                                       ['z', 'lam', 'P2', 'p'], ['F'])
+        self.f_forward = ca.Function('ds_forward', [z, dz, w, p, omega], [sol],
+                                     ['z', 'dz', 'w', 'p', 'omega'], ['ddz_lam'])
+        self.f_inverse = ca.Function('ds_inverse', [z, dz, ddz, lam, P2, p], [w_inv],
+                                     ['z', 'dz', 'ddz', 'lam', 'P2', 'p'], ['w'])
+        self.f_stance_force = ca.Function('ds_stance_force', [z, dz, ddz, lam, P2, p], [R1],
+                                          ['z', 'dz', 'ddz', 'lam', 'P2', 'p'], ['R1'])
+        sol_x = ca.substitute(sol, ca.vertcat(z, dz), x)
+        self.f_ode = ca.Function('ds_ode', [x, w, p, omega],
+                                 [ca.vertcat(x[_NZ:], sol_x[:_NZ])], ['x', 'w', 'p', 'omega'],
+                                 ['dx'])
+        self._f_terms = ca.Function('ds_terms', [z, dz, p], [B, h, Cds, G, bias, c, rate])
+        self.f_ankle_lift = ca.Function('ds_ankle_lift', [z, p], [a2[1] - p[1]], ['z', 'p'],
+                                        ['dy'])
+
+    # ------------------------------------------------------------------ numpy API
+    def toe_point(self, z: ArrayLike) -> NDArray[np.float64]:
+        """Toe point (m, relative to the stance ankle) of the trailing foot at posture ``z``.
+
+        The toe is on the ground line ``y = -ankle height`` (the stance foot flat) at the
+        foot length in front of the trailing ankle, so the foot is already pitched when the
+        trailing ankle is above its flat-foot height (the heel has lifted). The ankle's
+        height above the toe is clipped to ``[MIN_LIFT, MAX_LIFT]`` foot lengths (an ankle
+        below the ground line or out of reach of it).
+        """
+        a2 = self.model.swing_ankle(_vec(z, _NZ, 'z'))
+        lf = self.foot.length_m
+        lift = float(np.clip(a2[1] + self.foot.ankle_height_m, MIN_LIFT * lf, MAX_LIFT * lf))
+        return np.array([a2[0] + math.sqrt(lf**2 - lift**2), a2[1] - lift])
+
+    def heel_floor(self, z_start: ArrayLike, toe: ArrayLike) -> float:
+        """Lowest trailing-ankle height (m, relative to the stance ankle) in double support.
+
+        The flat-foot ankle height above the ground line through the toe, or the ankle's
+        height at the start of the phase if it is lower (segment lengths that do not match
+        the capture can put it there): below it the heel would go through the ground.
+        """
+        start = float(self.model.swing_ankle(_vec(z_start, _NZ, 'z_start'))[1])
+        return min(float(_vec(toe, 2, 'toe')[1]) + self.foot.ankle_height_m, start)
+
+    def constraint(self, z: ArrayLike, toe: ArrayLike) -> float:
+        """``c = |a2 - p| - lf`` (m); 0 on the constraint."""
+        return float(self.f_constraint(_vec(z, _NZ, 'z'), _vec(toe, 2, 'toe')))
+
+    def constraint_rate(self, z: ArrayLike, dz: ArrayLike, toe: ArrayLike) -> float:
+        """``dc/dt = G dz`` (m/s)."""
+        return float(self.f_constraint_rate(_vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz'),
+                                            _vec(toe, 2, 'toe')))
+
+    def ankle_lift(self, z: ArrayLike, toe: ArrayLike) -> float:
+        """Trailing ankle height above its toe point (m); ``>= ankle height`` = heel clear."""
+        return float(self.f_ankle_lift(_vec(z, _NZ, 'z'), _vec(toe, 2, 'toe')))
+
+    def forward_dynamics(self, z: ArrayLike, dz: ArrayLike, w: ArrayLike, toe: ArrayLike,
+                         omega: float = 0.0) -> tuple[NDArray[np.float64], float]:
+        """Accelerations (5,) rad/s^2 and the multiplier ``lam`` (N) for torques ``w`` (6,).
+
+        Args:
+            z: angles (rad), shape (5,).
+            dz: rates (rad/s), shape (5,).
+            w: joint torques ``[u1, u2, q1, q2, P1, P2]`` (N·m).
+            toe: toe point (m).
+            omega: Baumgarte rate (1/s); 0 = exact index-1 system.
+        """
+        zz, dd = _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz')
+        B, h, C, G, bias, c, rate = (np.asarray(v, dtype=float)
+                                     for v in self._f_terms(zz, dd, _vec(toe, 2, 'toe')))
+        K = np.zeros((_NZ + 1, _NZ + 1))
+        K[:_NZ, :_NZ] = B
+        K[:_NZ, _NZ] = -G.ravel()
+        K[_NZ, :_NZ] = G.ravel()
+        rhs = np.concatenate([C @ _vec(w, N_INPUTS, 'w') - h.ravel(),
+                              [-bias.item() - 2 * omega * rate.item() - omega**2 * c.item()]])
+        sol = np.linalg.solve(K, rhs)
+        return sol[:_NZ], float(sol[_NZ])
+
+    def inverse_dynamics(self, z: ArrayLike, dz: ArrayLike, ddz: ArrayLike, lam: float,
+                         P2: float, toe: ArrayLike) -> NDArray[np.float64]:
+        """Joint torques ``w`` (6,) N·m realising ``ddz`` with multiplier ``lam`` and ``P2``."""
+        return np.asarray(self.f_inverse(_vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz'),
+                                         _vec(ddz, _NZ, 'ddz'), float(lam), float(P2),
+                                         _vec(toe, 2, 'toe'))).reshape(N_INPUTS)
+
+    def toe_force(self, z: ArrayLike, lam: float, P2: float,
+                  toe: ArrayLike) -> NDArray[np.float64]:
+        """Ground reaction ``[Fx, Fy]`` (N) at the toe (``Fy >= 0`` = pushing up)."""
+        return np.asarray(self.f_toe_force(_vec(z, _NZ, 'z'), float(lam), float(P2),
+                                           _vec(toe, 2, 'toe'))).reshape(2)
+
+    def stance_force(self, z: ArrayLike, dz: ArrayLike, ddz: ArrayLike, lam: float,
+                     P2: float, toe: ArrayLike) -> NDArray[np.float64]:
+        """Ground reaction ``[Rx, Ry]`` (N) on the stance ankle (linear momentum balance)."""
+        return np.asarray(self.f_stance_force(
+            _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz'), _vec(ddz, _NZ, 'ddz'), float(lam),
+            float(P2), _vec(toe, 2, 'toe'))).reshape(2)
+
+    def project_position(self, z: ArrayLike, toe: ArrayLike, *, tol: float = 1e-12,
+                         max_iter: int = 20) -> NDArray[np.float64]:
+        """The nearest ``z`` (Euclidean, Gauss-Newton) with ``c(z) = 0``.
+
+        Raises:
+            ValueError: the toe is out of reach (no convergence).
+        """
+        zz = _vec(z, _NZ, 'z').copy()
+        p = _vec(toe, 2, 'toe')
+        for _ in range(max_iter):
+            c = float(self.f_constraint(zz, p))
+            if abs(c) <= tol:
+                return zz
+            G = np.asarray(self.f_constraint_jacobian(zz, p)).reshape(_NZ)
+            zz = zz - G * c / float(G @ G)
+        if abs(float(self.f_constraint(zz, p))) <= 1e3 * tol:
+            return zz
+        raise ValueError('toe point out of reach of the trailing ankle')
+
+    def project_velocity(self, z: ArrayLike, dz: ArrayLike,
+                         toe: ArrayLike) -> NDArray[np.float64]:
+        """``dz`` projected onto ``G dz = 0`` in the kinetic-energy metric.
+
+        The plastic impulsive projection ``dz - B^-1 G^T (G B^-1 G^T)^-1 G dz``.
+        """
+        zz, dd = _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz')
+        G = np.asarray(self.f_constraint_jacobian(zz, _vec(toe, 2, 'toe'))).reshape(1, _NZ)
+        Binv_Gt = np.linalg.solve(self.model.mass_matrix(zz), G.T)
+        return dd - (Binv_Gt @ np.linalg.solve(G @ Binv_Gt, G @ dd)).reshape(_NZ)
+
+    def energy(self, z: ArrayLike, dz: ArrayLike) -> float:
+        """Total mechanical energy ``T + V`` (J) (the massless foot carries none)."""
+        T, V = self.model.energy(z, dz)
+        return T + V
+
+
+def build_double_support(model: BipedModel, foot: FootGeometry | None = None
+                         ) -> DoubleSupportModel:
+    """The double-support model of ``model`` (cheap: a few ms).
+
+    Args:
+        model: the subject's ``BipedModel``.
+        foot: the trailing foot; default ``FootGeometry.from_height(params.height_m)``.
+    """
+    return DoubleSupportModel(model, foot or FootGeometry.from_height(model.params.height_m))
+
+
+def heel_strike(ds: DoubleSupportModel, z: ArrayLike, dz: ArrayLike, *, mode: str = 'impact',
+                double_support: bool = True, lock_knee: bool = False) -> HeelStrike:
+    """Transition at the swing foot's heel strike into the next step (new stance = old swing).
+
+    Args:
+        ds: the double-support model.
+        z: angles just before heel strike (rad), labels of the ending step: its stance
+            ankle is pinned (at rest) and its swing ankle lands.
+        dz: rates just before heel strike (rad/s), same labels.
+        mode: ``'relabel'`` or ``'impact'`` (``HEEL_STRIKE_MODES``).
+        double_support: whether the old stance foot stays on the ground on its toe (the
+            improved mode); ``False`` = the seed's single support follows.
+        lock_knee: ``'impact'`` only: the landing knee is braced through the impact
+            (``contact_impact``).
+
+    Returns:
+        The new step's state in its own labels (the landing leg is index 1) and the impulses.
+        With ``double_support`` the trailing toe point is ``DoubleSupportModel.toe_point``
+        of the new state (the old stance foot on the ground line of the new stance foot).
+
+    Raises:
+        ValueError: unknown mode or wrong shapes.
+    """
+    if mode not in HEEL_STRIKE_MODES:
+        raise ValueError(f'heel strike mode {mode!r}: expected one of {HEEL_STRIKE_MODES}')
+    m = ds.model
+    z_old, dz_old = _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz')
+    z_new = relabel(z_old)
+    T_before, _ = m.energy(z_old, dz_old)
+    toe = ds.toe_point(z_new) if double_support else None
+    if mode == 'relabel':
+        dz_new = relabel(dz_old)
+        impulse = np.zeros(3)
+        if toe is not None:
+            projected = ds.project_velocity(z_new, dz_new, toe)
+            change = float(np.max(np.abs(projected - dz_new)))
+            dz_new = projected
+        else:
+            change = 0.0
+        T_after, _ = m.energy(z_new, dz_new)
+        return HeelStrike(z_new, dz_new, toe, impulse, T_before - T_after, change)
+
+    out = contact_impact(ds, z_new, np.concatenate([m.hip_velocity(z_old, dz_old),
+                                                    relabel(dz_old)]),
+                         double_support=double_support, lock_knee=lock_knee)
+    T_after, _ = m.energy(z_new, out.dz)
+    return HeelStrike(z_new, out.dz, out.toe, out.impulse, T_before - T_after,
+                      float(np.max(np.abs(out.dz - relabel(dz_old)))))
+
+
+def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
+                   double_support: bool = True, lock_knee: bool = False) -> HeelStrike:
+    """Rigid, perfectly inelastic impact of the stance foot landing (free-hip form).
+
+    Args:
+        ds: the double-support model.
+        z: posture (rad), labels of the step that starts: index 1 = the landing leg (its
+            ankle is the origin), index 2 = the trailing leg.
+        dq_minus: free-hip rates before the impact ``[hip vx, hip vy, dz]`` (m/s, rad/s),
+            shape (7,); the landing ankle may move.
+        double_support: the trailing foot stays on its toe (``ds.toe_point(z)``): its ankle
+            may only turn about the toe after the impact; ``False`` = it leaves the ground
+            without impulse.
+        lock_knee: the landing leg's knee keeps its flexion rate through the impact (an
+            impulsive knee torque; the extensors are braced at heel strike), so the landing
+            leg acts as a rigid strut and redirects the hip instead of buckling.
+
+    Returns:
+        ``HeelStrike`` with ``z``, the post-impact rates ``dz`` (landing ankle at rest, the
+        pinned model's rates), the toe point and the impulses ``[landing ankle x, y,
+        trailing toe along the foot]`` (N·s); ``energy_loss_j`` is the kinetic energy lost
+        in the free-hip form.
+    """
+    m = ds.model
+    zz = _vec(z, _NZ, 'z')
+    dq = _vec(dq_minus, _NZ + 2, 'dq_minus')
+    q = m.free_coordinates(zz)
+    M7 = m.free_mass_matrix(q)
+    Ja = m.ankle_jacobians(q)
+    rows = [Ja[0:2]]                                   # landing ankle at rest
+    toe = ds.toe_point(zz) if double_support else None
+    if toe is not None:
+        d = m.swing_ankle(zz) - toe                    # toe -> trailing ankle
+        rows.append((d / np.linalg.norm(d) @ Ja[2:4])[None, :])
+    rhs = [0.0] * sum(r.shape[0] for r in rows)
+    if lock_knee:
+        knee = np.zeros((1, _NZ + 2))
+        knee[0, 3], knee[0, 5] = 1.0, -1.0             # alpha1' - beta1'
+        rows.append(knee)
+        rhs.append(float(dq[3] - dq[5]))
+    G = np.vstack(rows)
+    k = G.shape[0]
+    K = np.block([[M7, -G.T], [G, np.zeros((k, k))]])
+    sol = np.linalg.solve(K, np.concatenate([M7 @ dq, rhs]))
+    dq_plus = sol[:7]
+    impulse = np.zeros(3)
+    n_contact = k - (1 if lock_knee else 0)
+    impulse[:n_contact] = sol[7:7 + n_contact]
+    loss = 0.5 * float(dq @ M7 @ dq - dq_plus @ M7 @ dq_plus)
+    return HeelStrike(zz, dq_plus[2:].copy(), toe, impulse, loss,
+                      float(np.max(np.abs(dq_plus[2:] - dq[2:]))))

@@ -1,0 +1,269 @@
+"""The plant with double support: each step is double support until toe off, then single.
+
+``DoubleSupportPlant`` extends ``gait_plant.plant.Plant`` (single support, stance ankle
+pinned) with the double-support phase of ``gait_model.double_support``: from a step's start
+(heel strike of the new stance leg) to the plan's ``t_toe_off_s`` the trailing leg stands on
+its toe (massless foot pivoting about a fixed toe point) and the closed chain is integrated by
+RK4 at the internal rate on the KKT (index-1) dynamics with Baumgarte stabilisation, the
+position and velocity projected back onto the constraint after every internal step. At toe
+off the toe reaction is released (a smooth transition: no velocity jump) and the inherited
+single-support integration takes over, with the trailing ankle torque ``P2`` set to zero.
+
+Heel strike (``change_stance``): ``gait_model.double_support.heel_strike`` with the plant's
+``impact`` setting: ``'relabel'`` (velocities kept, then projected onto the new toe
+constraint) or ``'impact'`` (rigid impact with both post-impact contacts, the landing knee
+braced by default). The toe point of
+the new double support is ``DoubleSupportModel.toe_point`` of the post-impact posture.
+
+Logged for tests and reports: the ground reactions at every internal double-support step
+(``grf``: time, toe force, stance-ankle force, N), tension at the toe (``Fy < 0``) and heel
+penetration in double support (trailing ankle below ``DoubleSupportModel.heel_floor``).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from gait_contract.joints import N_COORDINATES, N_INPUTS, STATE_DIM, Stance
+from gait_contract.records import StepPlan
+from gait_model.double_support import (
+    DoubleSupportModel,
+    FootGeometry,
+    HeelStrike,
+    build_double_support,
+    heel_strike,
+)
+from gait_plant.plant import Plant, PlantSettings
+
+__all__ = ['DEFAULT_BAUMGARTE_HZ', 'DoubleSupportLog', 'DoubleSupportPlant', 'Phase']
+
+DEFAULT_BAUMGARTE_HZ = 20.0
+"""Baumgarte rate ``omega`` (1/s) of the constraint stabilisation (critically damped)."""
+
+_NZ = N_COORDINATES
+_EPS_S = 1e-9
+
+
+class Phase:
+    """Names of the phases of a step."""
+
+    DOUBLE = 'double_support'
+    SINGLE = 'single_support'
+
+
+@dataclass
+class DoubleSupportLog:
+    """What the plant saw in double support (all internal steps of all steps)."""
+
+    times_s: list[float] = field(default_factory=list)
+    toe_force: list[NDArray[np.float64]] = field(default_factory=list)
+    """Ground reaction at the trailing toe ``[Fx, Fy]`` (N) per internal step."""
+    stance_force: list[NDArray[np.float64]] = field(default_factory=list)
+    """Ground reaction on the stance ankle ``[Rx, Ry]`` (N) per internal step."""
+    tension_samples: int = 0
+    """Internal steps with the toe pulling on the ground (``Fy < 0``)."""
+    heel_samples: int = 0
+    """Internal steps with the trailing heel below the ground (ankle below the phase's
+    ``heel_floor`` minus the plant's ground tolerance)."""
+    max_constraint_m: float = 0.0
+    """Largest constraint residual before projection (m)."""
+    heel_strikes: list[HeelStrike] = field(default_factory=list)
+    start_rate_change: float = 0.0
+    """Largest rate change (rad/s) when the first state was projected onto the constraint."""
+
+    def arrays(self) -> tuple[NDArray, NDArray, NDArray]:
+        """``(times (k,), toe force (k, 2), stance force (k, 2))``."""
+        return (np.array(self.times_s), np.array(self.toe_force).reshape(-1, 2),
+                np.array(self.stance_force).reshape(-1, 2))
+
+
+class DoubleSupportPlant(Plant):
+    """``Plant`` with a double-support phase at the start of every step.
+
+    Args:
+        model: a ``gait_model.BipedModel``.
+        settings: rates, integrator, stance-change mode (``impact``) as for ``Plant``.
+        foot: the trailing foot (default from the subject's height).
+        baumgarte_hz: constraint stabilisation rate ``omega`` (1/s), >= 0.
+        brace_knee: with ``impact='impact'`` the landing knee is braced through the impact
+            (``gait_model.double_support.contact_impact``), as ``landing_plans`` assumes.
+
+    Attributes:
+        ds: the double-support model.
+        phase: ``Phase.DOUBLE`` or ``Phase.SINGLE``.
+        toe: toe point of the current double support, relative to the stance ankle (m).
+        heel_floor_m: lowest trailing-ankle height of the current double support (m).
+        t_toe_off_s: end of the current double support (s, run clock).
+        log: ``DoubleSupportLog``.
+    """
+
+    def __init__(self, model: Any, settings: PlantSettings | None = None, *,
+                 foot: FootGeometry | None = None,
+                 baumgarte_hz: float = DEFAULT_BAUMGARTE_HZ, brace_knee: bool = True) -> None:
+        super().__init__(model, settings)
+        if not (math.isfinite(baumgarte_hz) and baumgarte_hz >= 0):
+            raise ValueError(f'baumgarte_hz {baumgarte_hz}: expected a finite number >= 0')
+        self.ds: DoubleSupportModel = build_double_support(model, foot)
+        self.baumgarte_hz = float(baumgarte_hz)
+        self.brace_knee = bool(brace_knee)
+        x = ca.SX.sym('x', STATE_DIM)
+        w = ca.SX.sym('w', N_INPUTS)
+        p = ca.SX.sym('p', 2)
+        h = ca.SX.sym('h')
+        om = self.baumgarte_hz
+
+        def f(xx: ca.SX) -> ca.SX:
+            return self.ds.f_ode(xx, w, p, om)
+
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        self._rk4 = ca.Function('ds_rk4', [x, w, p, h],
+                                [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        self.phase = Phase.SINGLE
+        self.toe = np.zeros(2)
+        self.heel_floor_m = -math.inf
+        self.t_toe_off_s = -math.inf
+        self.log = DoubleSupportLog()
+
+    # -- phases -----------------------------------------------------------------------
+    def reset(self, plan: StepPlan, stance_ankle_xy: tuple[float, float] = (0.0, 0.0)) -> None:
+        """Start at ``plan``'s start state in double support.
+
+        The rates are projected onto the toe constraint; the change is recorded in
+        ``log.start_rate_change``.
+        """
+        super().reset(plan, stance_ankle_xy)
+        self.log = DoubleSupportLog()
+        z, dz = self.x[:_NZ], self.x[_NZ:]
+        self.toe = self.ds.toe_point(z)
+        projected = self.ds.project_velocity(z, dz, self.toe)
+        self.log.start_rate_change = float(np.max(np.abs(projected - dz)))
+        self.x = np.concatenate([z, projected])
+        self._begin_double_support(plan)
+
+    def set_toe_off(self, t_toe_off_s: float) -> None:
+        """End of the current double support (s); at or before ``t_s`` = none."""
+        self.t_toe_off_s = float(t_toe_off_s)
+        if self.t_toe_off_s <= self.t_s + _EPS_S:
+            self.phase = Phase.SINGLE
+
+    def _begin_double_support(self, plan: StepPlan | None) -> None:
+        self.heel_floor_m = self.ds.heel_floor(self.x[:_NZ], self.toe)
+        self.phase = Phase.DOUBLE
+        self.set_toe_off(plan.t_toe_off_s if plan is not None else -math.inf)
+
+    def change_stance(self, new_stance: Stance, plan: StepPlan | None = None) -> None:
+        """Heel strike of the swing foot: swap legs and start the new step's double support.
+
+        Args:
+            new_stance: the landing leg.
+            plan: the new step (its ``t_toe_off_s`` ends the double support; at or before
+                now: none, and the heel strike is the seed's single-support one); ``None`` =
+                double support until ``set_toe_off`` is called.
+        """
+        new_stance = Stance(new_stance)
+        if new_stance == self.stance:
+            return
+        z, dz = self.x[:_NZ], self.x[_NZ:]
+        swing = self.stance_ankle + np.asarray(self.model.f_swing_ankle(z)).reshape(2)
+        self.landing_heights_m.append(float(swing[1]))
+        double = plan is None or plan.t_toe_off_s > self.t_s + _EPS_S
+        hs = heel_strike(self.ds, z, dz, mode=self.settings.impact, double_support=double,
+                         lock_knee=self.brace_knee)
+        self.log.heel_strikes.append(hs)
+        self.impulses.append(hs.impulse.copy())
+        self.x = np.concatenate([hs.z, hs.dz])
+        self.w = self.w[[1, 0, 3, 2, 5, 4]]
+        self.stance = new_stance
+        self.stance_ankle = np.array([swing[0], 0.0])
+        self._below = False
+        self.toe = hs.toe if hs.toe is not None else self.ds.toe_point(hs.z)
+        self._begin_double_support(plan)
+
+    # -- integration --------------------------------------------------------------------
+    def advance(self, w: NDArray[np.float64], duration_s: float) -> NDArray[np.float64]:
+        """Integrate ``duration_s`` (s) with ``w`` (6, N·m) held; double support first.
+
+        An interval that contains the toe off is split there; in single support ``P2`` is
+        zero whatever ``w`` says.
+
+        Returns:
+            States at every internal step, shape (k, 10).
+
+        Raises:
+            ValueError: non-finite torques or a negative duration.
+        """
+        w = np.asarray(w, dtype=float).reshape(N_INPUTS)
+        if not np.all(np.isfinite(w)):
+            raise ValueError('torques must be finite')
+        if duration_s < 0:
+            raise ValueError('duration must be >= 0')
+        if duration_s == 0:
+            return self.x[None, :].copy()
+        t_end = self.t_s + duration_s
+        parts: list[NDArray[np.float64]] = []
+        if self.phase == Phase.DOUBLE:
+            d = min(duration_s, self.t_toe_off_s - self.t_s)
+            if d > _EPS_S:
+                parts.append(self._advance_double(w, d))
+            if self.t_s >= self.t_toe_off_s - _EPS_S:
+                self.phase = Phase.SINGLE
+        rest = t_end - self.t_s
+        if rest > _EPS_S:
+            w_ss = w.copy()
+            w_ss[5] = 0.0
+            parts.append(super().advance(w_ss, rest))
+        self.t_s = t_end
+        return np.vstack(parts) if parts else self.x[None, :].copy()
+
+    def _advance_double(self, w: NDArray[np.float64], duration_s: float) -> NDArray:
+        rate = self.settings.internal_rate_hz
+        n = max(1, math.ceil(duration_s * rate - 1e-9))
+        h = duration_s / n
+        ds, toe, log = self.ds, self.toe, self.log
+        tol = self.settings.ground_tolerance_m
+        heel_min = self.heel_floor_m - tol
+        out = np.empty((n, STATE_DIM))
+        x = self.x.copy()
+        for i in range(n):
+            x = np.asarray(self._rk4(x, w, toe, h)).reshape(-1)
+            log.max_constraint_m = max(log.max_constraint_m,
+                                       abs(ds.constraint(x[:_NZ], toe)))
+            z = ds.project_position(x[:_NZ], toe)
+            dz = ds.project_velocity(z, x[_NZ:], toe)
+            x = np.concatenate([z, dz])
+            out[i] = x
+            ddz, lam = ds.forward_dynamics(z, dz, w, toe)
+            F = ds.toe_force(z, lam, w[5], toe)
+            log.times_s.append(self.t_s + (i + 1) * h)
+            log.toe_force.append(F)
+            log.stance_force.append(ds.stance_force(z, dz, ddz, lam, w[5], toe))
+            if F[1] < 0.0:
+                log.tension_samples += 1
+            if float(self.model.f_swing_ankle(z)[1]) < heel_min:
+                log.heel_samples += 1
+        self.x = out[-1].copy()
+        self.w = w.copy()
+        self.t_s += duration_s
+        return out
+
+    # -- outputs --------------------------------------------------------------------------
+    def generalised_torques(self, w: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
+        """``Q`` (5, N·m) of the held ``w``: ``Cds w`` in double support, ``C w`` after."""
+        if self.phase != Phase.DOUBLE:
+            return super().generalised_torques(w)
+        w = self.w if w is None else np.asarray(w, dtype=float)
+        C = np.asarray(self.ds.f_input_matrix(self.x[:_NZ], self.toe))
+        return C @ w
+
+    def toe_world(self) -> NDArray[np.float64]:
+        """The current toe point in the world model plane (m)."""
+        return self.stance_ankle + self.toe
