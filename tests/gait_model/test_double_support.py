@@ -12,6 +12,7 @@ from gait_model.double_support import (
     DoubleSupportModel,
     FootGeometry,
     build_double_support,
+    contact_impact,
     heel_strike,
 )
 from gait_model.dynamics import build_model, relabel
@@ -271,3 +272,25 @@ def test_relabel_heel_strike(ds) -> None:
     assert hs.dz_change > 0
     with pytest.raises(ValueError, match='mode'):
         heel_strike(ds, z, dz, mode='bounce')
+
+
+def test_braced_impact_keeps_the_landing_knee_rate(ds) -> None:
+    m = ds.model
+    z = Z_DS.copy()
+    # captured-like pre-impact state: landing ankle still moving with the hip
+    dq = np.concatenate([[1.4, -0.1], [0.0, 0.1, -2.5, -0.2, -0.8]])
+    free = contact_impact(ds, z, dq)
+    braced = contact_impact(ds, z, dq, lock_knee=True)
+    for out in (free, braced):
+        hip_v = m.hip_velocity(z, out.dz)
+        q = m.free_coordinates(z)
+        J = m.ankle_jacobians(q)
+        dq_plus = np.concatenate([hip_v, out.dz])
+        assert np.allclose(J[:2] @ dq_plus, 0.0, atol=1e-10)          # landing ankle stops
+        assert abs(ds.constraint_rate(z, out.dz, out.toe)) < 1e-10     # trailing toe holds
+        assert out.energy_loss_j > 0
+    assert braced.dz[1] - braced.dz[3] == pytest.approx(dq[3] - dq[5], abs=1e-10)
+    assert abs(free.dz[1] - free.dz[3]) > abs(braced.dz[1] - braced.dz[3]) + 1.0  # it buckles
+    assert braced.energy_loss_j > free.energy_loss_j                   # a stiffer collision
+    with pytest.raises(ValueError):
+        contact_impact(ds, z, dq[:5])

@@ -1,6 +1,6 @@
 """Double support of the planar 5-link biped: a trailing foot pivoting about its toe (issue 7).
 
-Model (see ``ros_ws/src/gait_mpc/DOUBLE_SUPPORT.md``). In double support the new stance leg
+Model (see ``docs/double_support.md``). In double support the new stance leg
 (index 1) has just landed: its ankle is pinned at the origin, exactly as in the seed's single
 support model (``gait_model.dynamics``; coordinates ``z = [psi, alpha1, alpha2, beta1, beta2]``,
 rad, ``gait_contract.joints``). The trailing leg (index 2) stands on a *massless rigid foot*
@@ -36,7 +36,9 @@ Heel strike (``heel_strike``): the transition from single support into the next 
 double support, either ``'relabel'`` (the seed's velocity continuity, then the rates projected
 onto the new toe constraint in the kinetic-energy metric) or ``'impact'`` (a rigid, perfectly
 inelastic impact of the landing foot in the free-hip form with the post-impact contacts
-enforced: new stance ankle at rest and the trailing foot on its toe).
+enforced: new stance ankle at rest and the trailing foot on its toe). ``contact_impact`` is
+that impact for any free-hip pre-impact velocity, optionally with the landing knee braced
+(it keeps its flexion rate through the impact).
 """
 
 from __future__ import annotations

@@ -1,0 +1,971 @@
+"""End-point NMPC over a whole step with double support: one multi-phase OCP (issue 7).
+
+A step (heel strike of the stance leg at ``t_start`` to the swing foot's heel strike at
+``t_end``) is double support until ``t_toe_off`` and single support after. ``PhaseOcp``
+transcribes the rest of the step as ONE parametric NLP of ``knots`` intervals, so the
+end-point cost at the step end sees the whole step. Which interval belongs to which phase is
+a parameter ``delta_k`` (1 = double support), so the NLP is built once and the phase boundary
+moves with the shrinking horizon; the toe off always falls on a knot.
+
+Transcription: the inverse-dynamics multiple shooting of ``gait_mpc.ocp`` (accelerations
+``a_k`` piecewise constant, exact double-integrator updates, no mass-matrix solve), with the
+closed-chain model of ``gait_model.double_support`` as internal model. In a double-support
+interval the decision variables also carry the toe multiplier ``lam_k`` (N) and the trailing
+ankle torque ``P2_k`` (N·m), and the actuated torques follow from
+
+    w5 = C5^-1 (B a + h - G^T lam - Cds[:, P2] P2)        (``Cds``, ``G`` at the toe point)
+
+In single support ``delta_k = 0`` removes both terms (``P2`` applied = 0) and a tiny
+regularisation drives the unused ``lam_k``, ``P2_k`` to 0. Per double-support knot: the toe
+constraint ``c(z) = 0`` and its rate ``G dz = 0`` (equalities), the ground reaction at the toe
+``F = lam n + (P2/lf) t`` compressive with friction ``F_y >= 0``, ``|F_x| <= mu F_y``, and the
+trailing heel above the ground (``DoubleSupportModel.heel_floor``). Per
+single-support knot: swing-ankle clearance (H5's ``clearance_profile`` over the single-support
+part of the step). Every interval: the stance-ankle reaction ``R1 = M (a_com + g) - delta F``
+compressive with friction, torque bounds (6 torques, ankles with plantarflexion ``P < 0``,
+``torque_bounds6``); every knot: knee and hip range. Cost as
+``gait_mpc.ocp`` (effort, torque rate, terminal angle and rate, optional tracking), with the
+trailing ankle torque in the effort and rate terms.
+
+``DoubleSupportMpc.solve(t_s, x, plan)`` mirrors ``EndpointMpc.solve`` and returns its
+``SolveResult`` (``w`` includes ``P2`` in double support). ``simulate_phases`` is the closed
+loop of ``gait_mpc.closed_loop.simulate`` with this controller and
+``gait_plant.double_support.DoubleSupportPlant``. ``landing_plans`` makes the captured heel
+strikes consistent with both contacts (braced landing impact) and is the recommended source
+of the plans' boundary rates in this mode. Measurements: ``docs/double_support.md``.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import math
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from typing import Any, ClassVar
+
+import casadi as ca
+import numpy as np
+from numpy.typing import NDArray
+
+from gait_contract.errors import ConfigError
+from gait_contract.joints import (
+    N_COORDINATES,
+    N_INPUTS,
+    STATE_DIM,
+    Stance,
+    inputs_from_torques,
+    segments_from_coordinates,
+    torques_from_inputs,
+)
+from gait_contract.layouts import SolveStatus
+from gait_contract.records import StepPlan
+from gait_contract.schedule import quantise_plans, step_ticks
+from gait_model.double_support import DoubleSupportModel, FootGeometry, build_double_support
+from gait_model.dynamics import relabel
+from gait_mpc._params import flatten, parameters_of, values_from
+from gait_mpc.closed_loop import ClosedLoopResult, StepEnd
+from gait_mpc.endpoint_mpc import SolveResult, clearance_profile
+from gait_mpc.ocp import ACC_SCALE, RATE_SCALE, actuated_map, structured_inverse_dynamics
+from gait_mpc.settings import MpcSettings
+from gait_mpc.targets import terminal_target
+
+__all__ = [
+    'LANDINGS',
+    'TARGETS',
+    'DoubleSupportMpc',
+    'DoubleSupportSettings',
+    'PhaseLayout',
+    'PhaseOcp',
+    'PhasesResult',
+    'landing_plans',
+    'phase_grid',
+    'phase_target',
+    'simulate_phases',
+    'torque_bounds6',
+]
+
+_NZ = N_COORDINATES
+LAM_SCALE = 300.0
+"""Toe multipliers are decision variables in units of 300 N."""
+_IPOPT_OK = {'Solve_Succeeded'}
+_IPOPT_ACCEPTABLE = {'Solved_To_Acceptable_Level', 'Maximum_Iterations_Exceeded',
+                     'Maximum_CpuTime_Exceeded', 'Maximum_WallTime_Exceeded',
+                     'Search_Direction_Becomes_Too_Small'}
+_FEASIBILITY_TOL = 1e-4
+
+
+def _key(name: str) -> dict[str, str]:
+    return {'key': name}
+
+
+@dataclass(frozen=True)
+class DoubleSupportSettings:
+    """Double-support specific settings (the rest is ``MpcSettings``)."""
+
+    friction: float = field(default=0.8, metadata=_key('mpc.double_support.friction'))
+    """Friction coefficient ``mu`` of the toe contact (> 0), default 0.8 (shoe on floor)."""
+    heel_tolerance_m: float = field(
+        default=0.005, metadata=_key('mpc.double_support.heel_tolerance_m'))
+    """The trailing ankle may come this much (m, >= 0) below its ``heel_floor``, default
+    0.005."""
+    stance_unilateral: bool = field(
+        default=True, metadata=_key('mpc.double_support.stance_unilateral'))
+    """Keep the stance-ankle ground reaction compressive with friction (every interval)."""
+    target: str = field(default='next_step', metadata=_key('mpc.double_support.target'))
+    """End-of-step rate targets, one of ``TARGETS`` (default ``'next_step'``)."""
+    regularisation: float = field(
+        default=1e-4, metadata=_key('mpc.double_support.regularisation'))
+    """Weight (>= 0) pulling the unused toe multiplier and ``P2`` to 0 in single support."""
+    foot_length_m: float = field(default=0.0, metadata=_key('model.foot_length_m'))
+    """Ankle to toe contact (m); 0 = ``FootGeometry.from_height`` with ``toe_reach``."""
+    toe_reach: float = field(default=0.5, metadata=_key('model.toe_reach_fraction'))
+    """Toe contact in front of the ankle, in foot lengths (0.5 ball, 0.77 toe tip)."""
+    ankle_height_m: float = field(default=0.0, metadata=_key('model.ankle_height_m'))
+    """Ankle above the ground with the foot flat (m); 0 = from the height."""
+
+    PARAMETERS: ClassVar[dict[str, Any]]
+
+    def __post_init__(self) -> None:
+        key = {f.name: f.metadata['key'] for f in dataclasses.fields(self)}
+        if self.target not in TARGETS:
+            raise ConfigError(key['target'], self.target, 'one of ' + ', '.join(TARGETS))
+        if not (math.isfinite(self.friction) and self.friction > 0):
+            raise ConfigError(key['friction'], self.friction, 'a finite number > 0')
+        for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
+                     'toe_reach'):
+            v = getattr(self, name)
+            if not (math.isfinite(v) and v >= 0):
+                raise ConfigError(key[name], v, 'a finite number >= 0')
+
+    def foot(self, height_m: float) -> FootGeometry:
+        """The foot of a subject of ``height_m`` (m) with these overrides."""
+        default = FootGeometry.from_height(height_m, self.toe_reach)
+        return FootGeometry(self.foot_length_m or default.length_m,
+                            self.ankle_height_m or default.ankle_height_m)
+
+    @classmethod
+    def from_parameters(cls, get: Callable[[str], Any]) -> DoubleSupportSettings:
+        """Read ``PARAMETERS`` through ``get`` (``None`` keeps the default)."""
+        return cls(**values_from(cls, get))
+
+    @classmethod
+    def from_mapping(cls, mapping: dict[str, Any]) -> DoubleSupportSettings:
+        """From a flat or nested mapping (unknown keys are ignored here)."""
+        return cls.from_parameters(flatten(mapping).get)
+
+
+DoubleSupportSettings.PARAMETERS = parameters_of(DoubleSupportSettings)
+
+
+# ------------------------------------------------------------------------------------------
+# Targets
+# ------------------------------------------------------------------------------------------
+TARGETS: tuple[str, ...] = ('next_step', 'swing_only')
+"""End-of-step rate targets: ``'next_step'`` = all rates from the next plan's start
+(``relabel(next.dz0)``: the end of a step is the start of the next); ``'swing_only'`` = H5's
+``gait_mpc.targets.terminal_target`` (the swing leg's rates from the next plan)."""
+
+
+def phase_target(plan: StepPlan, next_plan: StepPlan | None, mode: str = 'next_step'
+                 ) -> StepPlan:
+    """``plan`` with the end rates the double-support MPC aims at (``zT`` unchanged).
+
+    With ``'next_step'`` every end rate is the next plan's start rate in this step's labels:
+    the swing leg lands with the next step's pinned stance rates and the stance leg ends with
+    the rates the capture shows for the next step's trailing leg (finite differences), the
+    trunk likewise. Only boundary values of the plans are used. The last step keeps its own.
+    """
+    if mode == 'swing_only' or next_plan is None:
+        return terminal_target(plan, next_plan, 'next_step')
+    if mode != 'next_step':
+        raise ValueError(f'unknown target mode {mode!r}')
+    return dataclasses.replace(plan, dzT=relabel(np.asarray(next_plan.dz0, dtype=float)))
+
+
+LANDINGS: tuple[str, ...] = ('impact', 'braced', 'fd')
+"""How ``landing_plans`` makes the captured heel strikes consistent with double support:
+``'impact'`` (rigid landing impact of the captured state), ``'braced'`` (the same with the
+landing knee braced: it keeps its captured flexion rate through the impact) or ``'fd'`` (the
+captured finite-difference rates projected onto the contacts in the kinetic-energy
+metric)."""
+
+
+def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
+                  fd_stance_rates: NDArray[np.float64], ds: DoubleSupportModel,
+                  mode: str = 'braced') -> tuple[StepPlan, ...]:
+    """Plans whose boundary rates are the captured heel strikes after a rigid landing impact.
+
+    At each captured heel strike (a step's start, and its end = the next step's start) the
+    pre-impact state is the capture itself in the free-hip form: the hip velocity and every
+    segment's finite-difference rate (the landing ankle still moving, as Zeni's heel strike
+    finds it). ``gait_model.double_support.contact_impact`` then stops the landing ankle and
+    keeps the trailing foot on its toe, which gives a state consistent with both contacts of
+    double support. ``dz0`` is that state, ``dzT`` the one at the end (in this step's labels).
+    Only boundary values are used (predictive-honest).
+
+    Args:
+        plans: the step plans (``gait_mocap.steps.plan_steps``).
+        hip_velocity: (k, 2, 2) capture hip velocity at (start, end) of each step (m/s).
+        fd_stance_rates: (k, 2, 2) finite-difference stance rates ``(dalpha1, dbeta1)`` at
+            (start, end) (rad/s) that the plans' pinned-foot rates replaced.
+        ds: the double-support model.
+        mode: one of ``LANDINGS`` (default ``'braced'``).
+    """
+    from gait_model.double_support import contact_impact
+
+    if mode not in LANDINGS:
+        raise ValueError(f'landing mode {mode!r}: expected one of {LANDINGS}')
+
+    def consistent(z: NDArray, dz_fd: NDArray, v_hip: NDArray) -> NDArray[np.float64]:
+        if mode == 'fd':
+            return ds.project_velocity(z, dz_fd, ds.toe_point(z))
+        return contact_impact(ds, z, np.concatenate([v_hip, dz_fd]),
+                              lock_knee=mode == 'braced').dz
+
+    out = []
+    for k, plan in enumerate(plans):
+        fd0 = np.array(plan.dz0, dtype=float)
+        fd0[[1, 3]] = fd_stance_rates[k, 0]
+        dz0 = consistent(np.asarray(plan.z0), fd0, hip_velocity[k, 0])
+        fdT = np.array(plan.dzT, dtype=float)
+        fdT[[1, 3]] = fd_stance_rates[k, 1]
+        after = consistent(relabel(np.asarray(plan.zT)), relabel(fdT), hip_velocity[k, 1])
+        out.append(dataclasses.replace(plan, dz0=dz0, dzT=relabel(after)))
+    return tuple(out)
+
+
+# ------------------------------------------------------------------------------------------
+# The horizon grid
+# ------------------------------------------------------------------------------------------
+def phase_grid(t_s: float, plan: StepPlan, period_s: float,
+               knots: int) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Interval lengths ``h`` (s) and phase flags ``delta`` (1 = double support) of a horizon.
+
+    The first interval is one control period; the double-support part (to ``t_toe_off``) gets
+    a share of the knots proportional to its time (at least one, at most one per remaining
+    control tick), the single-support part the rest; each part is split evenly.
+
+    Args:
+        t_s: now (s); the horizon ends at ``plan.t_end_s``.
+        plan: the active step (quantised).
+        period_s: control period (s).
+        knots: number of intervals ``N`` (>= 2 for two phases).
+    """
+    remaining = plan.t_end_s - t_s
+    r_ds = min(max(plan.t_toe_off_s - t_s, 0.0), remaining)
+    h = np.zeros(knots)
+    delta = np.zeros(knots)
+    if r_ds <= 1e-9 or knots == 1:
+        h0 = min(period_s, remaining)
+        h[0] = h0 if knots > 1 else remaining
+        if knots > 1:
+            h[1:] = max(remaining - h0, 0.0) / (knots - 1)
+        if r_ds > 1e-9:
+            delta[0] = 1.0
+        return h, delta
+    r_ss = remaining - r_ds
+    ticks = max(1, round(r_ds / period_s))
+    n_ds = round(knots * r_ds / remaining)
+    n_ds = max(min(2, ticks), min(n_ds, ticks))
+    n_ds = max(1, min(n_ds, knots - (1 if r_ss > 1e-9 else 0)))
+    n_ss = knots - n_ds
+    h0 = min(period_s, r_ds)
+    h[0] = h0 if n_ds > 1 else r_ds
+    if n_ds > 1:
+        h[1:n_ds] = (r_ds - h0) / (n_ds - 1)
+    if n_ss > 0:
+        h[n_ds:] = r_ss / n_ss
+    else:
+        h[n_ds - 1] += r_ss
+    delta[:n_ds] = 1.0
+    return h, delta
+
+
+# ------------------------------------------------------------------------------------------
+# The NLP
+# ------------------------------------------------------------------------------------------
+def torque_bounds6(settings: MpcSettings) -> tuple[tuple[float, ...], tuple[float, ...]]:
+    """Lower and upper bounds (N·m) of ``[u1, u2, q1, q2, P1, P2]``.
+
+    Hips and knees as ``MpcSettings.torque_bounds``. Ankles: in the contract's convention
+    (``gait_contract.joints``: the shin exerts ``P`` on the foot, counter-clockwise positive
+    seen from the right) a plantarflexor moment turns the foot toe-down, i.e. clockwise, so
+    plantarflexion is ``P < 0`` (the ground then turns the shin back, ``-P > 0``; push-off at
+    the toe is ``P2 < 0``). Hence ``-ankle_plantarflexion_nm <= P <= ankle_dorsiflexion_nm``.
+    """
+    lo, hi = settings.torque_bounds()
+    lo_a, hi_a = -settings.ankle_plantarflexion_nm, settings.ankle_dorsiflexion_nm
+    return (*lo[:4], lo_a, lo_a), (*hi[:4], hi_a, hi_a)
+
+@dataclass(frozen=True)
+class PhaseLayout:
+    """Decision and parameter vectors of ``PhaseOcp``.
+
+    Decision vector, stage-wise ``x_0, u_0, ..., x_N``: ``x_k = [z_k (rad), dz_k / RATE_SCALE,
+    w_{k-1} / s]`` (16: the previous six torques carried for the rate cost) and
+    ``u_k = [a_k / ACC_SCALE (5), lam_k / LAM_SCALE, P2_k / s_P2]`` (7).
+    """
+
+    knots: int
+    NXS: ClassVar[int] = 2 * _NZ + N_INPUTS
+    NUS: ClassVar[int] = _NZ + 2
+
+    @property
+    def n_x(self) -> int:
+        """Length of the decision vector."""
+        return self.knots * (self.NXS + self.NUS) + self.NXS
+
+    def unpack(self, v: NDArray[np.float64],
+               torque_scale: NDArray[np.float64]) -> dict[str, NDArray]:
+        """SI blocks: ``a (N,5), lam (N,), P2 (N,), z (N+1,5), dz (N+1,5), w_prev (N+1,6)``."""
+        v = np.asarray(v, dtype=float).reshape(-1)
+        n, sx, su = self.knots, self.NXS, self.NUS
+        stages = v[:n * (sx + su)].reshape(n, sx + su)
+        xs = np.vstack([stages[:, :sx], v[n * (sx + su):][None, :]])
+        us = stages[:, sx:]
+        return {'a': ACC_SCALE * us[:, :_NZ], 'lam': LAM_SCALE * us[:, _NZ],
+                'P2': torque_scale[5] * us[:, _NZ + 1], 'z': xs[:, :_NZ],
+                'dz': RATE_SCALE * xs[:, _NZ:2 * _NZ], 'w_prev': xs[:, 2 * _NZ:] * torque_scale}
+
+    def pack(self, *, a: NDArray, lam: NDArray, P2: NDArray, z: NDArray, dz: NDArray,
+             w_prev: NDArray, torque_scale: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Inverse of ``unpack``."""
+        xs = np.hstack([z, np.asarray(dz) / RATE_SCALE, np.asarray(w_prev) / torque_scale])
+        us = np.hstack([np.asarray(a) / ACC_SCALE, np.asarray(lam)[:, None] / LAM_SCALE,
+                        np.asarray(P2)[:, None] / torque_scale[5]])
+        return np.concatenate([np.hstack([xs[:-1], us]).reshape(-1), xs[-1]])
+
+    # parameters: x0 (10) zT (5) dzT (5) h (N) rate_scale (N) delta (N) w_prev (6)
+    # weights (6: eff, rate, tz, tdz, tr, reg) mask (5) ref (5N) toe (2)
+    @property
+    def n_p(self) -> int:
+        """Length of the parameter vector."""
+        n = self.knots
+        return 20 + 3 * n + 6 + 6 + 5 + 5 * n + 2
+
+    def params(self, *, x0: NDArray, zT: NDArray, dzT: NDArray, h: NDArray,
+               rate_scale: NDArray, delta: NDArray, w_prev: NDArray, weights: NDArray,
+               mask: NDArray, ref: NDArray, toe: NDArray) -> NDArray[np.float64]:
+        """Assemble the parameter vector (``ref`` shape (5, N), column k = knot k+1)."""
+        p = np.concatenate([np.ravel(a) for a in (x0, zT, dzT, h, rate_scale, delta, w_prev,
+                                                  weights, mask, np.asarray(ref).T, toe)])
+        if p.size != self.n_p:
+            raise ValueError(f'parameter vector of {p.size}, expected {self.n_p}')
+        return p
+
+
+class PhaseOcp:
+    """The multi-phase NLP (see the module docstring) and its solvers, built once.
+
+    Constraint vector, stage-wise, per interval ``k``: 16 dynamics equalities, 6 torques
+    ``w_k / s``, 3 toe-force rows ``[F_y, mu F_y - F_x, mu F_y + F_x] / LAM_SCALE``, the same
+    3 rows of the stance-ankle reaction ``R1 = M (a_com + g) - delta F``, then for
+    knot ``k+1``: toe constraint ``c`` (m) and rate ``G dz`` (m/s), knee flexion of legs 1-2,
+    hip flexion of legs 1-2, trailing/swing ankle height ``y`` (m, relative to the stance
+    ankle). ``bounds`` fills the limits for a phase pattern ``delta``.
+    """
+
+    N_KNOT_G = 7
+
+    def __init__(self, ds: DoubleSupportModel, settings: MpcSettings,
+                 ds_settings: DoubleSupportSettings | None = None) -> None:
+        if settings.solver not in ('ipopt', 'sqp_rti'):
+            raise ConfigError('mpc.solver', settings.solver,
+                              'ipopt or sqp_rti with phases=double-support')
+        self.ds = ds
+        self.settings = settings
+        self.ds_settings = ds_settings or DoubleSupportSettings()
+        model = ds.model
+        n = settings.knots
+        self.layout = lay = PhaseLayout(n)
+        self.cinv = actuated_map(model)
+        lo6, hi6 = torque_bounds6(settings)
+        self.torque_lo = np.array(lo6)
+        self.torque_hi = np.array(hi6)
+        self.torque_scale = np.array([0.5 * (b - a) for a, b in zip(lo6, hi6, strict=True)])
+        scale = ca.DM(self.torque_scale)
+        f_inv = structured_inverse_dynamics(model)
+        lf = ds.foot.length_m
+        mu = self.ds_settings.friction
+        M_total = model.params.M
+        g_vec = ca.DM([0.0, model.params.g])
+
+        v = ca.SX.sym('v', lay.n_x)
+        p = ca.SX.sym('p', lay.n_p)
+        zT, dzT = p[10:15], p[15:20]
+        o = 20
+        h = p[o:o + n]
+        rate_scale = p[o + n:o + 2 * n]
+        delta = p[o + 2 * n:o + 3 * n]
+        o += 3 * n + 6
+        wts = p[o:o + 6]
+        mask = p[o + 6:o + 11]
+        ref = ca.reshape(p[o + 11:o + 11 + 5 * n], 5, n)
+        toe = p[o + 11 + 5 * n:o + 13 + 5 * n]
+        w_eff, w_rate, w_tz, w_tdz, w_tr, w_reg = (wts[i] for i in range(6))
+        cinv = ca.DM(self.cinv)
+        sx, su = lay.NXS, lay.NUS
+
+        zs = ca.SX.sym('z', _NZ)
+        dzs = ca.SX.sym('dz', _NZ)
+        ps = ca.SX.sym('p', 2)
+        a2 = model.f_swing_ankle(zs)
+        d = a2 - ps
+        nrm = d / ca.sqrt(ca.dot(d, d))
+        f_geo = ca.Function('geo', [zs, ps], [
+            ds.f_constraint_jacobian(zs, ps).T, ds.f_input_matrix(zs, ps)[:, 5], nrm])
+        f_knot = ca.Function('knot', [zs, dzs, ps], [ca.vertcat(
+            ds.f_constraint(zs, ps), ds.f_constraint_rate(zs, dzs, ps),
+            zs[1] - zs[3], zs[2] - zs[4], zs[1] - zs[0], zs[2] - zs[0], a2[1])])
+
+        def state(k: int) -> ca.SX:
+            return v[k * (sx + su):k * (sx + su) + sx]
+
+        cost = 0
+        g: list[ca.SX] = []
+        kinds: list[str] = []
+        torques = []
+        forces = []
+        for k in range(n):
+            xk = state(k)
+            u = v[k * (sx + su) + sx:(k + 1) * (sx + su)]
+            x1 = state(k + 1)
+            z, dz, wp = xk[:_NZ], RATE_SCALE * xk[_NZ:2 * _NZ], xk[2 * _NZ:]
+            a = ACC_SCALE * u[:_NZ]
+            lam = LAM_SCALE * u[_NZ]
+            P2 = self.torque_scale[5] * u[_NZ + 1]
+            Gt, cP2, nv = f_geo(z, toe)
+            dk = delta[k]
+            Q = f_inv(z, dz, a) - dk * (Gt * lam + cP2 * P2)
+            w = ca.vertcat(ca.mtimes(cinv, Q), dk * P2) / scale
+            torques.append(w * scale)
+            tv = ca.vertcat(-nv[1], nv[0])
+            F = lam * nv + (P2 / lf) * tv
+            forces.append(F)
+            hk = h[k]
+            z1 = z + hk * dz + 0.5 * hk ** 2 * a
+            dz1 = dz + hk * a
+            g.append(x1 - ca.vertcat(z1, dz1 / RATE_SCALE, w))
+            kinds += ['eq'] * sx
+            g.append(w)
+            kinds += ['torque'] * N_INPUTS
+            g.append(ca.vertcat(F[1], mu * F[1] - F[0], mu * F[1] + F[0]) / LAM_SCALE)
+            kinds += ['force'] * 3
+            R1 = M_total * (ds.f_com_acceleration(z, dz, a) + g_vec) - dk * F
+            g.append(ca.vertcat(R1[1], mu * R1[1] - R1[0], mu * R1[1] + R1[0]) / LAM_SCALE)
+            kinds += ['stance_force'] * 3
+            g.append(f_knot(x1[:_NZ], RATE_SCALE * x1[_NZ:2 * _NZ], toe))
+            kinds += ['knot'] * self.N_KNOT_G
+            cost += w_eff * hk * ca.sumsqr(w)
+            cost += w_rate * rate_scale[k] * ca.sumsqr(w - wp)
+            cost += w_reg * (1 - dk) * ca.sumsqr(u[_NZ:])
+            cost += w_tr * hk * ca.sumsqr(mask * (x1[:_NZ] - ref[:, k]))
+        xN = state(n)
+        zN, dzN = xN[:_NZ], RATE_SCALE * xN[_NZ:2 * _NZ]
+        cost += w_tz * ca.sumsqr(zN - zT) + w_tdz * ca.sumsqr(dzN - dzT)
+        self._kinds = np.array(kinds)
+        self.n_g = int(sum(int(gi.shape[0]) for gi in g))
+        self._nlp = {'x': v, 'p': p, 'f': cost, 'g': ca.vertcat(*g)}
+        self.f_torques = ca.Function('torques', [v, p], [ca.horzcat(*torques).T])
+        self.f_toe_forces = ca.Function('toe_forces', [v, p], [ca.horzcat(*forces).T])
+        self.f_g = ca.Function('g', [v, p], [self._nlp['g']])
+        self.solver = self._make_solver(False)
+        self.warm_solver = self._make_solver(True) if settings.solver == 'ipopt' else self.solver
+
+    def _make_solver(self, warm: bool) -> ca.Function:
+        if not self.settings.jit:
+            return self._build_solver(warm)
+        # CasADi's JIT writes its C sources into the working directory: build in a private
+        # one, so the user's directory stays clean and parallel workers never collide.
+        with tempfile.TemporaryDirectory(prefix='gait_mpc_ds_') as tmp, contextlib.chdir(tmp):
+            return self._build_solver(warm)
+
+    def _build_solver(self, warm: bool) -> ca.Function:
+        s = self.settings
+        common: dict[str, Any] = {'expand': True, 'print_time': False}
+        if s.jit:
+            common.update({'jit': True, 'compiler': 'shell',
+                           'jit_options': {'flags': ['-O1'], 'verbose': False}})
+        if s.solver == 'sqp_rti':
+            opts = dict(common)
+            opts.update({'qpsol': 'qrqp', 'max_iter': 1, 'print_header': False,
+                         'print_iteration': False, 'print_status': False,
+                         'error_on_fail': False, 'convexify_strategy': 'regularize',
+                         'qpsol_options': {'print_iter': False, 'print_header': False,
+                                           'error_on_fail': False}})
+            return ca.nlpsol('phase_mpc', 'sqpmethod', self._nlp, opts)
+        opts = dict(common)
+        opts['ipopt'] = {
+            'print_level': 0, 'sb': 'yes', 'linear_solver': 'mumps', 'tol': s.tol,
+            'acceptable_tol': max(10 * s.tol, 1e-4), 'acceptable_iter': 5,
+            'max_iter': s.max_iter, 'mu_strategy': 'adaptive',
+            'nlp_scaling_method': 'gradient-based', 'bound_relax_factor': 1e-9,
+        }
+        if warm:
+            opts['ipopt'].update({
+                'warm_start_init_point': 'yes', 'mu_init': s.warm_mu_init,
+                'warm_start_bound_push': 1e-6, 'warm_start_slack_bound_push': 1e-6,
+                'warm_start_mult_bound_push': 1e-6, 'mu_strategy': 'monotone'})
+        return ca.nlpsol('phase_mpc', 'ipopt', self._nlp, opts)
+
+    def bounds(self, *, delta: NDArray, h: NDArray, knee: tuple[float, float],
+               hip: tuple[float, float], ankle_low: NDArray) -> tuple[NDArray, NDArray]:
+        """``(lbg, ubg)``: double-support rows active where ``delta_k = 1`` and ``h_k > 0``.
+
+        Args:
+            delta: phase flags (N,).
+            h: interval lengths (N,) (s).
+            knee: (min, max) knee flexion (rad).
+            hip: (min, max) hip flexion (rad).
+            ankle_low: lowest trailing/swing ankle height at knots 1..N (m), shape (N,).
+        """
+        n = self.layout.knots
+        lbg = np.zeros(self.n_g)
+        ubg = np.zeros(self.n_g)
+        tq = self._kinds == 'torque'
+        lbg[tq] = np.tile(self.torque_lo / self.torque_scale, n)
+        ubg[tq] = np.tile(self.torque_hi / self.torque_scale, n)
+        active = (np.asarray(delta) > 0.5) & (np.asarray(h) > 1e-9)
+        fo = self._kinds == 'force'
+        f_lo = np.where(active[:, None], 0.0, -np.inf) * np.ones((n, 3))
+        lbg[fo] = f_lo.reshape(-1)
+        ubg[fo] = np.inf
+        sf = self._kinds == 'stance_force'
+        lbg[sf] = 0.0 if self.ds_settings.stance_unilateral else -np.inf
+        ubg[sf] = np.inf
+        kn = self._kinds == 'knot'
+        lo = np.empty((n, self.N_KNOT_G))
+        hi = np.empty((n, self.N_KNOT_G))
+        lo[:, 0:2] = np.where(active[:, None], 0.0, -np.inf)
+        hi[:, 0:2] = np.where(active[:, None], 0.0, np.inf)
+        lo[:, 2:4], hi[:, 2:4] = knee
+        lo[:, 4:6], hi[:, 4:6] = hip
+        lo[:, 6], hi[:, 6] = np.asarray(ankle_low), np.inf
+        lbg[kn] = lo.reshape(-1)
+        ubg[kn] = hi.reshape(-1)
+        return lbg, ubg
+
+    def var_bounds(self, x: NDArray, w_prev: NDArray) -> tuple[NDArray, NDArray]:
+        """``(lbx, ubx)``: the first state fixed to the measurement and the previous torque."""
+        lbx = np.full(self.layout.n_x, -np.inf)
+        ubx = np.full(self.layout.n_x, np.inf)
+        x = np.asarray(x, dtype=float)
+        x0 = np.concatenate([x[:_NZ], x[_NZ:] / RATE_SCALE,
+                             np.asarray(w_prev, dtype=float) / self.torque_scale])
+        lbx[:self.layout.NXS] = x0
+        ubx[:self.layout.NXS] = x0
+        return lbx, ubx
+
+
+# ------------------------------------------------------------------------------------------
+# The controller
+# ------------------------------------------------------------------------------------------
+class DoubleSupportMpc:
+    """End-point NMPC with the phase of each step (double support, then single support).
+
+    Args:
+        model: a ``gait_model.BipedModel``.
+        settings: ``MpcSettings`` (weights, bounds, knots, solver: ipopt or sqp_rti;
+            ``fatrop`` is replaced by ipopt).
+        ds_settings: friction, heel tolerance, foot geometry.
+        ds: an already built double-support model (default: from ``ds_settings``).
+
+    The toe point of each step is computed from the state at the step's first solve
+    (``DoubleSupportModel.toe_point``), the same rule the plant uses at heel strike.
+    """
+
+    def __init__(self, model: Any, settings: MpcSettings,
+                 ds_settings: DoubleSupportSettings | None = None,
+                 ds: DoubleSupportModel | None = None) -> None:
+        self.model = model
+        if settings.solver == 'fatrop':
+            # FATROP fixes which rows are equalities when it is built; here the toe rows are
+            # equalities in double support and free in single support, so IPOPT is used.
+            settings = settings.replace(solver='ipopt')
+        self.settings = settings
+        self.ds_settings = ds_settings or DoubleSupportSettings()
+        self.ds = ds or build_double_support(model, self.ds_settings.foot(model.params.height_m))
+        self.ocp = PhaseOcp(self.ds, settings, self.ds_settings)
+        self._f_sw = model.f_swing_ankle
+        self.solves = 0
+        self.failures = 0
+        self.deadline_misses = 0
+        self.reset()
+
+    def reset(self) -> None:
+        """Forget warm start, previous torque and step."""
+        self._prev: dict[str, Any] | None = None
+        self._w_prev: NDArray[np.float64] | None = None
+        self._stance: Stance | None = None
+        self._step: int | None = None
+        self._x_start: NDArray[np.float64] | None = None
+        self.toe = np.zeros(2)
+
+    def _new_step(self, x: NDArray, plan: StepPlan) -> None:
+        if self._w_prev is not None and self._stance is not None and \
+                Stance(plan.stance) != self._stance:
+            tau = torques_from_inputs(self._w_prev, self._stance)
+            self._w_prev = inputs_from_torques(tau, plan.stance)
+        self._prev = None
+        self._step = plan.index
+        self._stance = Stance(plan.stance)
+        self._x_start = x.copy()
+        self.toe = self.ds.toe_point(x[:_NZ])
+
+    def solve(self, t_s: float, x: NDArray[np.float64], plan: StepPlan) -> SolveResult:
+        """One control step from the measured state ``x`` (10,) to the end of ``plan``.
+
+        Returns:
+            ``SolveResult``; ``w`` holds six inputs (``P2`` non-zero in double support).
+            Never raises on solver failure (the last plan is shifted or held).
+        """
+        t_wall = time.perf_counter()
+        t_cpu = time.process_time()
+        s = self.settings
+        x = np.asarray(x, dtype=float).reshape(-1)
+        if x.size != STATE_DIM or not np.all(np.isfinite(x)):
+            raise ValueError('state must be 10 finite values [z, dz]')
+        if plan.index != self._step:
+            self._new_step(x, plan)
+        remaining = plan.t_end_s - t_s
+        n = s.knots
+        if remaining <= 1e-9:
+            return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining, SolveStatus.SUCCESS,
+                              count=False)
+        h, delta = phase_grid(t_s, plan, s.period_s, n)
+        tau = np.cumsum(h)
+        ocp = self.ocp
+        w_prev = np.zeros(N_INPUTS) if self._w_prev is None else self._w_prev.copy()
+        rate_scale = np.empty(n)
+        rate_scale[0] = 0.0 if self._w_prev is None else 1.0 / s.period_s
+        rate_scale[1:] = 1.0 / np.maximum(h[:-1], s.period_s)
+        mask = np.zeros(_NZ)
+        ref = np.zeros((_NZ, n))
+        weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle, s.w_terminal_rate,
+                            0.0, self.ds_settings.regularisation])
+        p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
+                              delta=delta, w_prev=w_prev, weights=weights, mask=mask, ref=ref,
+                              toe=self.toe)
+        lbg, ubg = ocp.bounds(delta=delta, h=h, knee=self._range(x, plan)[0],
+                              hip=self._range(x, plan)[1],
+                              ankle_low=self._ankle_low(t_s, tau, delta, x, plan))
+        lbx, ubx = ocp.var_bounds(x, w_prev)
+        x_init, lam_g, lam_x = self._initial_guess(t_s, tau, h, delta, x, plan)
+        args: dict[str, Any] = {'x0': x_init, 'p': p, 'lbg': lbg, 'ubg': ubg, 'lbx': lbx,
+                                'ubx': ubx}
+        if lam_g is not None:
+            args['lam_g0'] = lam_g
+            args['lam_x0'] = lam_x
+        solver = ocp.warm_solver if lam_g is not None else ocp.solver
+        try:
+            sol = solver(**args)
+            stats = solver.stats()
+            ok = True
+        except RuntimeError:
+            sol, stats, ok = None, {'return_status': 'exception'}, False
+        self.solves += 1
+        status_text = str(stats.get('return_status', ''))
+        iterations = int(stats.get('iter_count', 0))
+        if ok and sol is not None:
+            v = np.array(sol['x']).reshape(-1)
+            g = np.array(sol['g']).reshape(-1)
+            violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+            finite = bool(np.all(np.isfinite(v)))
+        else:
+            v, violation, finite = None, math.inf, False
+        success = finite and (bool(stats.get('success', False)) or status_text in _IPOPT_OK)
+        usable = finite and violation <= _FEASIBILITY_TOL and (
+            success or status_text in _IPOPT_ACCEPTABLE or s.solver == 'sqp_rti')
+        if not usable or v is None or sol is None:
+            self.failures += 1
+            return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining, SolveStatus.FAILED,
+                              iterations=iterations, status_text=status_text,
+                              violation=violation)
+        blocks = ocp.layout.unpack(v, ocp.torque_scale)
+        torques = np.array(ocp.f_torques(v, p))
+        w6 = torques[0].copy()
+        self._prev = {'t': t_s, 'tau': tau.copy(), 'v': v.copy(), 'torques': torques,
+                      'delta': delta.copy(), 'lam_g': np.array(sol['lam_g']).reshape(-1),
+                      'lam_x': np.array(sol['lam_x']).reshape(-1)}
+        self._w_prev = w6.copy()
+        elapsed = time.perf_counter() - t_wall
+        late = elapsed > s.deadline
+        if late:
+            self.deadline_misses += 1
+        status = (SolveStatus.SUCCESS if success and not late else
+                  SolveStatus.LATE if success else SolveStatus.ACCEPTABLE)
+        return _result(
+            cpu_time_s=time.process_time() - t_cpu,
+            stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance), success=success,
+            status=status, iterations=iterations, solve_time_s=elapsed, cost=float(sol['f']),
+            w=w6, prediction_times_s=np.concatenate([[t_s], t_s + tau]),
+            prediction=blocks['z'], prediction_rates=blocks['dz'], horizon=n,
+            remaining_s=remaining, late=late, max_violation=violation,
+            solver_status=status_text, torques_plan=torques[:, :5])
+
+    def planned_toe_forces(self) -> NDArray[np.float64]:
+        """Toe forces (N) per interval of the last solution with its phase flags.
+
+        Shape (N, 3) = ``[Fx, Fy, delta]``; empty before the first solve.
+        """
+        prev = self._prev
+        if prev is None:
+            return np.zeros((0, 3))
+        lay = self.ocp.layout
+        blocks = lay.unpack(prev['v'], self.ocp.torque_scale)
+        out = []
+        for k in range(lay.knots):
+            F = self.ds.toe_force(blocks['z'][k], blocks['lam'][k], blocks['P2'][k], self.toe)
+            out.append([F[0], F[1], prev['delta'][k]])
+        return np.array(out)
+
+    # -- pieces ---------------------------------------------------------------------------
+    def _range(self, x: NDArray, plan: StepPlan) -> tuple[tuple[float, float],
+                                                          tuple[float, float]]:
+        s = self.settings
+        zs = [plan.z0, plan.zT, x[:_NZ]]
+        if self._x_start is not None:
+            zs.append(self._x_start[:_NZ])
+        knee = [z[1] - z[3] for z in zs] + [z[2] - z[4] for z in zs]
+        hip = [z[1] - z[0] for z in zs] + [z[2] - z[0] for z in zs]
+        tol = s.range_tolerance_rad
+        return ((min(s.knee_flexion_min_rad, min(knee) - tol),
+                 max(s.knee_flexion_max_rad, max(knee) + tol)),
+                (min(s.hip_flexion_min_rad, min(hip) - tol),
+                 max(s.hip_flexion_max_rad, max(hip) + tol)))
+
+    def _ankle_low(self, t_s: float, tau: NDArray, delta: NDArray, x: NDArray,
+                   plan: StepPlan) -> NDArray[np.float64]:
+        """Lowest trailing/swing ankle height at knots 1..N (m, relative to the stance ankle)."""
+        s = self.settings
+        z_start = x[:_NZ] if self._x_start is None else self._x_start[:_NZ]
+        heel = self.ds.heel_floor(z_start, self.toe) - self.ds_settings.heel_tolerance_m
+        t_off = min(max(plan.t_toe_off_s, plan.t_start_s), plan.t_end_s)
+        y_T = float(self._f_sw(plan.zT)[1])
+        y0 = -s.ground_tolerance_m
+        yT = min(0.0, y_T) - s.ground_tolerance_m
+        span = max(plan.t_end_s - t_off, 1e-9)
+        frac = (t_s + tau - t_off) / span
+        low = clearance_profile(frac, y0=y0, yT=yT, height_m=s.clearance_m,
+                                start=s.clearance_start, end=s.clearance_end)
+        low = np.where(np.asarray(delta) > 0.5, heel, low)
+        y_now = float(self._f_sw(x[:_NZ])[1])
+        low[0] = min(low[0], y_now - s.ground_tolerance_m)
+        return low
+
+    def _initial_guess(self, t_s: float, tau: NDArray, h: NDArray, delta: NDArray,
+                       x: NDArray, plan: StepPlan
+                       ) -> tuple[NDArray, NDArray | None, NDArray | None]:
+        prev = self._prev
+        n = len(h)
+        t_mid = t_s + np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
+        mode = self.settings.warm_start
+        if mode != 'none' and prev is not None:
+            blocks = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
+            t_knots = prev['t'] + np.concatenate([[0.0], prev['tau']])
+            idx = np.clip(np.searchsorted(t_knots, t_mid, side='right') - 1, 0, n - 1)
+            v = self._rollout(blocks['a'][idx], blocks['lam'][idx], blocks['P2'][idx], h, x)
+            if mode == 'primal_dual':
+                return v, prev['lam_g'], prev['lam_x']
+            return v, None, None
+        a = _hermite(x, plan.zT, plan.dzT, tau, h)
+        lam0 = np.where(np.asarray(delta) > 0.5, 0.3 * self.model.params.M * 9.81, 0.0)
+        return self._rollout(a, lam0, np.zeros(n), h, x), None, None
+
+    def _rollout(self, a: NDArray, lam: NDArray, P2: NDArray, h: NDArray,
+                 x: NDArray) -> NDArray[np.float64]:
+        n = len(h)
+        z = np.empty((n + 1, _NZ))
+        dz = np.empty_like(z)
+        z[0], dz[0] = x[:_NZ], x[_NZ:]
+        for k in range(n):
+            z[k + 1] = z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k]
+            dz[k + 1] = dz[k] + h[k] * a[k]
+        w = np.zeros((n + 1, N_INPUTS))
+        if self._w_prev is not None:
+            w[0] = self._w_prev
+        w[1:] = w[0]
+        return self.ocp.layout.pack(a=a, lam=lam, P2=P2, z=z, dz=dz, w_prev=w,
+                                    torque_scale=self.ocp.torque_scale)
+
+    def _hold(self, t_s: float, x: NDArray, plan: StepPlan, t0: tuple[float, float],
+              remaining: float, status: int, *, iterations: int = 0, status_text: str = '',
+              violation: float = 0.0, count: bool = True) -> SolveResult:
+        t_wall, t_cpu = t0
+        w6 = np.zeros(N_INPUTS)
+        prev = self._prev
+        if prev is not None:
+            t_knots = prev['t'] + np.concatenate([[0.0], prev['tau'][:-1]])
+            k = int(np.clip(np.searchsorted(t_knots, t_s, side='right') - 1, 0,
+                            len(t_knots) - 1))
+            w6 = prev['torques'][k].copy()
+        elif self._w_prev is not None:
+            w6 = self._w_prev.copy()
+        held = status == SolveStatus.FAILED
+        if held:
+            self._w_prev = w6.copy()
+        elapsed = time.perf_counter() - t_wall
+        late = count and elapsed > self.settings.deadline
+        if late:
+            self.deadline_misses += 1
+        zeros = np.zeros((1, _NZ))
+        return _result(
+            cpu_time_s=time.process_time() - t_cpu,
+            stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance), success=not held,
+            status=status, iterations=iterations, solve_time_s=elapsed, cost=math.nan, w=w6,
+            prediction_times_s=np.array([t_s]), prediction=x[None, :_NZ] + zeros,
+            prediction_rates=x[None, _NZ:] + zeros,
+            horizon=self.settings.knots if count else 0, remaining_s=remaining, held=held,
+            late=late, max_violation=violation, solver_status=status_text)
+
+
+_RESULT_FIELDS = {f.name: f for f in dataclasses.fields(SolveResult)}
+
+
+def _result(**values: Any) -> SolveResult:
+    """A ``SolveResult`` from the values its fields name (extra values dropped)."""
+    return SolveResult(**{k: v for k, v in values.items() if k in _RESULT_FIELDS})
+
+
+def _hermite(x: NDArray, zT: NDArray, dzT: NDArray, tau: NDArray,
+             h: NDArray) -> NDArray[np.float64]:
+    """Mid-interval accelerations (N, 5) of the cubic Hermite from ``x`` to ``(zT, dzT)``."""
+    T = float(tau[-1])
+    z0, dz0 = x[:_NZ], x[_NZ:]
+    zT = np.asarray(zT, dtype=float)
+    dzT = np.asarray(dzT, dtype=float)
+    c2 = (3 * (zT - z0) - (2 * dz0 + dzT) * T) / T ** 2
+    c3 = (-2 * (zT - z0) + (dz0 + dzT) * T) / T ** 3
+    t_mid = np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
+    return 2 * c2[None, :] + 6 * c3[None, :] * t_mid[:, None]
+
+
+# ------------------------------------------------------------------------------------------
+# Closed loop
+# ------------------------------------------------------------------------------------------
+@dataclass(frozen=True)
+class PhasesResult:
+    """A walk with double support: H5's ``ClosedLoopResult`` plus the phase log.
+
+    Attributes:
+        loop: the walk (states, torques, solve results, step ends).
+        phase: (n,) 1 where the state at ``loop.times_s[i]`` is in double support.
+        grf_times_s: (k,) internal double-support steps (s).
+        toe_force: (k, 2) ground reaction at the trailing toe (N).
+        stance_force: (k, 2) ground reaction on the stance ankle in double support (N).
+        tension_samples: internal steps with the toe pulling on the ground.
+        heel_samples: internal steps with the trailing heel below the ground.
+        swing_penetration: single-support swing-ankle penetration (``PenetrationReport``).
+        heel_strikes: the transitions (``gait_model.double_support.HeelStrike``).
+        start_rate_change: rate change (rad/s) of projecting the first state on the contact.
+    """
+
+    loop: ClosedLoopResult
+    phase: NDArray[np.int64]
+    grf_times_s: NDArray[np.float64]
+    toe_force: NDArray[np.float64]
+    stance_force: NDArray[np.float64]
+    tension_samples: int
+    heel_samples: int
+    swing_penetration: Any
+    heel_strikes: tuple[Any, ...]
+    start_rate_change: float
+
+
+def simulate_phases(
+    plans: Sequence[StepPlan], model: Any, mpc_settings: MpcSettings,
+    plant_settings: Any = None, *, ds_settings: DoubleSupportSettings | None = None,
+    rate_hz: float | None = None, mpc: DoubleSupportMpc | None = None,
+    progress: Callable[[float], None] | None = None,
+) -> PhasesResult:
+    """The closed loop of ``gait_mpc.closed_loop.simulate`` with double support.
+
+    Args:
+        plans: step plans (contiguous steps).
+        model: a ``gait_model.BipedModel``.
+        mpc_settings: MPC settings.
+        plant_settings: ``gait_plant.PlantSettings`` (its ``impact`` selects the heel-strike
+            map: ``'relabel'`` or ``'impact'``).
+        ds_settings: double-support settings (foot, friction).
+        rate_hz: control rate (Hz); default ``mpc_settings.rate_hz``.
+        mpc: a controller to reuse (reset here).
+        progress: called with the run-clock time after every tick.
+
+    Raises:
+        ValueError: no plans, or gaps between steps.
+    """
+    from gait_plant.double_support import DoubleSupportPlant, Phase
+    from gait_plant.plant import PlantSettings
+
+    if not plans:
+        raise ValueError('no step plans')
+    rate = float(rate_hz or mpc_settings.rate_hz)
+    dt = 1.0 / rate
+    qplans = quantise_plans(plans, rate)
+    ds_settings = ds_settings or DoubleSupportSettings()
+    if mpc is None:
+        mpc = DoubleSupportMpc(model, mpc_settings, ds_settings)
+    mpc.reset()
+    plant = DoubleSupportPlant(model, plant_settings or PlantSettings(),
+                               foot=mpc.ds.foot)
+    plant.reset(qplans[0])
+    times, stances, states, torques, efforts, phases = [], [], [], [], [], []
+    results: list[SolveResult] = []
+    ends: list[StepEnd] = []
+    previous_end: int | None = None
+    for i, plan in enumerate(qplans):
+        k0, k1 = step_ticks(plan, rate)
+        if previous_end is not None and k0 != previous_end:
+            raise ValueError(f'step {plan.index} starts at tick {k0}, the previous ended at '
+                             f'{previous_end}: steps must be contiguous')
+        if i > 0:
+            plant.change_stance(plan.stance, plan)
+        nxt = qplans[i + 1] if i + 1 < len(qplans) else None
+        target = phase_target(plan, nxt, mpc.ds_settings.target)
+        for k in range(k0, k1):
+            t = k * dt
+            times.append(t)
+            stances.append(int(plan.stance))
+            states.append(plant.x.copy())
+            phases.append(int(plant.phase == Phase.DOUBLE))
+            result = mpc.solve(t, plant.x, target)
+            results.append(result)
+            efforts_q = None
+            if plant.phase == Phase.DOUBLE:
+                efforts_q = plant.generalised_torques(result.w)
+            plant.advance(result.w, dt)
+            torques.append(torques_from_inputs(result.w, plan.stance))
+            if efforts_q is None:
+                efforts_q = plant.generalised_torques()
+            efforts.append(segments_from_coordinates(efforts_q, plan.stance))
+            if progress is not None:
+                progress((k + 1) * dt)
+        ends.append(StepEnd(plan.index, Stance(plan.stance), k1 * dt, plant.x.copy(), plan.zT))
+        previous_end = k1
+    last = qplans[-1]
+    assert previous_end is not None
+    times.append(previous_end * dt)
+    stances.append(int(last.stance))
+    states.append(plant.x.copy())
+    phases.append(int(plant.phase == Phase.DOUBLE))
+    st = np.array(states).reshape(-1, STATE_DIM)
+    stance_arr = np.array(stances, dtype=np.int64)
+    angles = np.array([segments_from_coordinates(x[:_NZ], s)
+                       for x, s in zip(st, stance_arr, strict=True)])
+    rates = np.array([segments_from_coordinates(x[_NZ:], s)
+                      for x, s in zip(st, stance_arr, strict=True)])
+    loop = ClosedLoopResult(
+        plans=qplans, times_s=np.array(times), stance=stance_arr, states=st, angles=angles,
+        rates=rates, torques=np.array(torques), efforts=np.array(efforts),
+        results=tuple(results), step_ends=tuple(ends), penetration=plant.penetration,
+        landing_heights_m=tuple(plant.landing_heights_m))
+    t_grf, toe_f, stance_f = plant.log.arrays()
+    return PhasesResult(
+        loop=loop, phase=np.array(phases, dtype=np.int64), grf_times_s=t_grf,
+        toe_force=toe_f, stance_force=stance_f, tension_samples=plant.log.tension_samples,
+        heel_samples=plant.log.heel_samples, swing_penetration=plant.penetration,
+        heel_strikes=tuple(plant.log.heel_strikes),
+        start_rate_change=plant.log.start_rate_change)

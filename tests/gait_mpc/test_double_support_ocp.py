@@ -1,0 +1,164 @@
+"""The multi-phase (double then single support) end-point MPC and its closed loop."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+
+from gait_contract.errors import ConfigError
+from gait_contract.joints import Stance
+from gait_contract.records import StepPlan
+from gait_contract.schedule import quantise_plans
+from gait_mocap.playback import load_schedule
+from gait_model.config import ModelConfig
+from gait_model.dynamics import relabel
+from gait_mpc.double_support import (
+    DoubleSupportMpc,
+    DoubleSupportSettings,
+    landing_plans,
+    phase_grid,
+    phase_target,
+    simulate_phases,
+    torque_bounds6,
+)
+from gait_mpc.settings import MpcSettings
+
+CONFIG = ModelConfig()
+SETTINGS = MpcSettings(jit=False)
+
+
+@pytest.fixture(scope='module')
+def walk():
+    """Two steps of the bundled default gait with landing-consistent boundaries, simulated."""
+    params = CONFIG.parameters()
+    model = CONFIG.build()
+    _, _, schedule = load_schedule(None, steps=2, thigh_length_m=params.La,
+                                   shin_length_m=params.Lb)
+    mpc = DoubleSupportMpc(model, SETTINGS)
+    plans = landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
+                          mpc.ds)
+    return mpc, plans, simulate_phases(plans, model, SETTINGS, mpc=mpc)
+
+
+def _plan(t_start=0.0, duration=0.55, toe_off=0.15) -> StepPlan:
+    z = np.zeros(5)
+    return StepPlan(index=0, stance=Stance.LEFT, t_start_s=t_start, duration_s=duration,
+                    t_toe_off_s=t_start + toe_off, z0=z, zT=z, dz0=z, dzT=z)
+
+
+@pytest.mark.parametrize('t', [0.0, 0.05, 0.12, 0.14, 0.15, 0.3, 0.54])
+def test_phase_grid(t) -> None:
+    plan = _plan()
+    h, delta = phase_grid(t, plan, 0.01, 16)
+    assert h.sum() == pytest.approx(plan.t_end_s - t)
+    assert np.all(h > 0)
+    assert h[0] == pytest.approx(0.01)                       # the applied interval
+    n_ds = int(delta.sum())
+    assert np.all(delta[:n_ds] == 1) and np.all(delta[n_ds:] == 0)
+    if t < plan.t_toe_off_s - 1e-9:
+        assert n_ds >= 1
+        assert t + h[:n_ds].sum() == pytest.approx(plan.t_toe_off_s)   # toe off on a knot
+        assert n_ds <= round((plan.t_toe_off_s - t) / 0.01)
+    else:
+        assert n_ds == 0
+
+
+def test_ankle_torque_sign_convention() -> None:
+    """A body leaning forward over the stance foot is held by plantarflexion, ``P1 < 0``."""
+    model = CONFIG.build()
+    z = np.array([0.0, -0.05, -0.05, -0.05, -0.05])   # hip ahead of the stance ankle
+    assert model.com(z)[0] > 0
+    w = model.actuated_torques(model.inverse_dynamics(z, np.zeros(5), np.zeros(5)))
+    assert w[4] < 0
+    lo, hi = torque_bounds6(SETTINGS)
+    assert lo[4] == lo[5] == -SETTINGS.ankle_plantarflexion_nm
+    assert hi[4] == hi[5] == SETTINGS.ankle_dorsiflexion_nm
+    assert lo[:4] == SETTINGS.torque_bounds()[0][:4]
+
+
+def test_bad_settings() -> None:
+    with pytest.raises(ConfigError, match='friction'):
+        DoubleSupportSettings(friction=0.0)
+    with pytest.raises(ConfigError, match='target'):
+        DoubleSupportSettings(target='sideways')
+    with pytest.raises(ConfigError, match='heel_tolerance'):
+        DoubleSupportSettings(heel_tolerance_m=-1.0)
+    s = DoubleSupportSettings.from_mapping({'mpc': {'double_support': {'friction': 0.5}}})
+    assert s.friction == 0.5
+    assert set(DoubleSupportSettings.PARAMETERS) >= {'mpc.double_support.friction',
+                                                     'model.foot_length_m'}
+
+
+def test_landing_plans_are_consistent_with_both_contacts(walk) -> None:
+    mpc, plans, _ = walk
+    ds = mpc.ds
+    for plan in plans:
+        toe = ds.toe_point(plan.z0)
+        assert abs(ds.constraint_rate(plan.z0, plan.dz0, toe)) < 1e-10
+        zT_next = relabel(np.asarray(plan.zT))
+        assert abs(ds.constraint_rate(zT_next, relabel(plan.dzT), ds.toe_point(zT_next))) < 1e-10
+    # the end of step 0 is the start of step 1 (same captured frame, same impact)
+    assert np.allclose(relabel(plans[0].dzT), plans[1].dz0)
+    assert np.allclose(phase_target(plans[0], plans[1]).dzT, plans[0].dzT)
+
+
+def test_one_solve_respects_the_contact_constraints(walk) -> None:
+    mpc, plans, _ = walk
+    q = quantise_plans(plans, SETTINGS.rate_hz)
+    plan = phase_target(q[0], q[1])
+    x = np.concatenate([plan.z0, plan.dz0])
+    mpc.reset()
+    r = mpc.solve(plan.t_start_s, x, plan)
+    assert r.success and not r.held and r.max_violation < 1e-5
+    _, delta = phase_grid(plan.t_start_s, plan, SETTINGS.period_s, SETTINGS.knots)
+    forces = mpc.planned_toe_forces()
+    ds_rows = forces[forces[:, 2] > 0.5]
+    assert len(ds_rows) == int(delta.sum()) >= 2
+    mu = mpc.ds_settings.friction
+    assert np.all(ds_rows[:, 1] >= -1e-3)                       # compressive
+    assert np.all(np.abs(ds_rows[:, 0]) <= mu * ds_rows[:, 1] + 1e-3)
+    lo, hi = torque_bounds6(SETTINGS)
+    assert np.all(r.w >= np.array(lo) - 1e-6) and np.all(r.w <= np.array(hi) + 1e-6)
+    # the predicted double-support knots keep the trailing foot on its toe
+    n_ds = int(delta.sum())
+    for z in r.prediction[1:n_ds + 1]:
+        assert abs(mpc.ds.constraint(z, mpc.toe)) < 1e-5
+
+
+def test_closed_loop_double_support(walk) -> None:
+    _, plans, out = walk
+    loop = out.loop
+    assert loop.failures == 0
+    assert np.degrees(np.abs(loop.endpoint_errors())).max() < 1.0
+    # ground reaction at the toe compressive, trailing heel and swing foot above the ground
+    assert out.toe_force.shape[0] > 0
+    assert out.toe_force[:, 1].min() > 0.0
+    assert out.tension_samples == 0 and out.heel_samples == 0
+    assert out.swing_penetration.samples == 0
+    assert out.stance_force[:, 1].min() > 0.0
+    # the phases follow the plans: double support from each start to its toe off
+    q = loop.plans
+    for plan in q:
+        sel = (loop.times_s >= plan.t_start_s - 1e-9) & (loop.times_s < plan.t_end_s - 1e-9)
+        in_ds = loop.times_s[sel] < plan.t_toe_off_s - 1e-9
+        assert np.array_equal(out.phase[sel].astype(bool), in_ds)
+    # trailing ankle torque only in double support
+    tau = loop.torques
+    ds_ticks = out.phase[:-1].astype(bool)
+    p2 = np.array([r.w[5] for r in loop.results])
+    assert np.all(p2[~ds_ticks] == 0.0) and np.any(p2[ds_ticks] != 0.0)
+    assert tau.shape == (len(loop.times_s) - 1, 6)
+    assert len(out.heel_strikes) == len(plans) - 1
+
+
+def test_without_double_support_the_plans_run_in_single_support() -> None:
+    model = CONFIG.build()
+    params = CONFIG.parameters()
+    _, _, schedule = load_schedule(None, steps=1, thigh_length_m=params.La,
+                                   shin_length_m=params.Lb)
+    plan = dataclasses.replace(schedule.plans[0], t_toe_off_s=schedule.plans[0].t_start_s)
+    out = simulate_phases([plan], model, SETTINGS.replace(knots=8))
+    assert out.phase.sum() == 0 and out.toe_force.shape[0] == 0
+    assert all(r.w[5] == 0.0 for r in out.loop.results)
