@@ -67,8 +67,14 @@ from gait_model.double_support import DoubleSupportModel, FootGeometry, build_do
 from gait_model.dynamics import relabel
 from gait_mpc._params import flatten, parameters_of, values_from
 from gait_mpc.closed_loop import ClosedLoopResult, StepEnd
-from gait_mpc.endpoint_mpc import SolveResult, clearance_profile
-from gait_mpc.ocp import ACC_SCALE, RATE_SCALE, actuated_map, structured_inverse_dynamics
+from gait_mpc.endpoint_mpc import SolveResult, clearance_profile, solution_quality
+from gait_mpc.ocp import (
+    ACC_SCALE,
+    RATE_SCALE,
+    EndpointOcp,
+    actuated_map,
+    structured_inverse_dynamics,
+)
 from gait_mpc.settings import MpcSettings
 from gait_mpc.targets import terminal_target
 
@@ -548,16 +554,8 @@ class PhaseOcp:
         ubg[kn] = hi.reshape(-1)
         return lbg, ubg
 
-    def var_bounds(self, x: NDArray, w_prev: NDArray) -> tuple[NDArray, NDArray]:
-        """``(lbx, ubx)``: the first state fixed to the measurement and the previous torque."""
-        lbx = np.full(self.layout.n_x, -np.inf)
-        ubx = np.full(self.layout.n_x, np.inf)
-        x = np.asarray(x, dtype=float)
-        x0 = np.concatenate([x[:_NZ], x[_NZ:] / RATE_SCALE,
-                             np.asarray(w_prev, dtype=float) / self.torque_scale])
-        lbx[:self.layout.NXS] = x0
-        ubx[:self.layout.NXS] = x0
-        return lbx, ubx
+    # The same first-state bounds as the single-support OCP (layout.NXS, torque_scale).
+    var_bounds = EndpointOcp.var_bounds
 
 
 # ------------------------------------------------------------------------------------------
@@ -669,13 +667,7 @@ class DoubleSupportMpc:
         self.solves += 1
         status_text = str(stats.get('return_status', ''))
         iterations = int(stats.get('iter_count', 0))
-        if ok and sol is not None:
-            v = np.array(sol['x']).reshape(-1)
-            g = np.array(sol['g']).reshape(-1)
-            violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
-            finite = bool(np.all(np.isfinite(v)))
-        else:
-            v, violation, finite = None, math.inf, False
+        v, violation, finite = solution_quality(sol if ok else None, lbg, ubg)
         success = finite and (bool(stats.get('success', False)) or status_text in _IPOPT_OK)
         usable = finite and violation <= _FEASIBILITY_TOL and (
             success or status_text in _IPOPT_ACCEPTABLE or s.solver == 'sqp_rti')

@@ -99,6 +99,17 @@ class SolveResult:
         return torques_from_inputs(self.w, self.stance)
 
 
+def solution_quality(sol: dict[str, Any] | None, lbg: NDArray,
+                     ubg: NDArray) -> tuple[NDArray[np.float64] | None, float, bool]:
+    """``(x, max constraint violation, all finite)`` of an nlpsol result (``None``: no result)."""
+    if sol is None:
+        return None, math.inf, False
+    v = np.array(sol['x']).reshape(-1)
+    g = np.array(sol['g']).reshape(-1)
+    violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+    return v, violation, bool(np.all(np.isfinite(v)))
+
+
 def clearance_profile(s: NDArray[np.float64], *, y0: float, yT: float, height_m: float,
                       start: float, end: float) -> NDArray[np.float64]:
     """Lowest allowed swing-ankle height (m) at step fractions ``s`` (0..1).
@@ -277,13 +288,7 @@ class EndpointMpc:
         if status_text.lstrip('-').isdigit():
             status_text = unified
         iterations = int(stats.get('iter_count', 0))
-        if ok_numeric and sol is not None:
-            v = np.array(sol['x']).reshape(-1)
-            g = np.array(sol['g']).reshape(-1)
-            violation = float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
-            finite = bool(np.all(np.isfinite(v)))
-        else:
-            v, violation, finite = None, math.inf, False
+        v, violation, finite = solution_quality(sol if ok_numeric else None, lbg, ubg)
         success = finite and (bool(stats.get('success', False)) or status_text in _IPOPT_OK)
         usable = finite and violation <= _FEASIBILITY_TOL and (
             success or status_text in _IPOPT_ACCEPTABLE or unified in _LIMITED
