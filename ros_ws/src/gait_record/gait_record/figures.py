@@ -43,8 +43,8 @@ FIGURE_NAMES: tuple[str, ...] = tuple(f'angle_{s}' for s in SEGMENTS) + (
     'joint_angles', 'stick_figures', 'mpc_solve_time', 'torques')
 """File stems, in the order ``write_figures`` returns them (absent data: no file)."""
 
-_TITLES = {'trunk': 'Trunk', 'right_thigh': 'Right thigh', 'left_thigh': 'Left thigh',
-           'right_shin': 'Right shin', 'left_shin': 'Left shin'}
+_TITLES = dict(zip(SEGMENTS, ('Trunk', 'Right thigh', 'Left thigh', 'Right shin', 'Left shin'),
+                   strict=True))
 MODEL, MOCAP, REFERENCE = 'tab:blue', 'black', 'tab:green'
 _DPI = 110
 

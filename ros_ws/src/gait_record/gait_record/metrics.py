@@ -74,18 +74,13 @@ JOINTS: tuple[str, ...] = ('right_hip', 'left_hip', 'right_knee', 'left_knee')
 
 _SEG = {name: i for i, name in enumerate(SEGMENTS)}
 # joint -> (a, b): flexion = angle[a] - angle[b] (see the module docstring).
-_JOINT_DEF = {
-    'right_hip': ('right_thigh', 'trunk'),
-    'left_hip': ('left_thigh', 'trunk'),
-    'right_knee': ('right_thigh', 'right_shin'),
-    'left_knee': ('left_thigh', 'left_shin'),
-}
+_TRUNK, _R_THIGH, _L_THIGH, _R_SHIN, _L_SHIN = SEGMENTS
+_JOINT_DEF = dict(zip(JOINTS, ((_R_THIGH, _TRUNK), (_L_THIGH, _TRUNK), (_R_THIGH, _R_SHIN),
+                               (_L_THIGH, _L_SHIN)), strict=True))
 
 SEED_PUBLISHED_RMS_DEG: dict[str, dict[str, float]] = {
-    'model 1': {'right_thigh': 6.2546, 'left_thigh': 7.5277,
-                'right_shin': 8.3327, 'left_shin': 7.9761},
-    'model 2': {'right_thigh': 6.8226, 'left_thigh': 6.6601,
-                'right_shin': 5.95, 'left_shin': 10.145},
+    'model 1': dict(zip(SEGMENTS[1:], (6.2546, 7.5277, 8.3327, 7.9761), strict=True)),
+    'model 2': dict(zip(SEGMENTS[1:], (6.8226, 6.6601, 5.95, 10.145), strict=True)),
 }
 """The seed's published errors (section 6.2, "MSE", in fact the RMS of its Appendix A code,
 after its degree-15 smoothing); it calls the thighs "hip". No trunk value is published."""
@@ -241,8 +236,8 @@ def write_metrics(metrics: Mapping[str, Any], path: str | Path) -> Path:
 
 
 # -- text summary (printed by ``gait-sim run`` and ``gait-sim compare``) --------------------
-SEGMENT_LABELS = {'trunk': 'trunk', 'right_thigh': 'R thigh', 'left_thigh': 'L thigh',
-                  'right_shin': 'R shin', 'left_shin': 'L shin'}
+SEGMENT_LABELS = dict(zip(SEGMENTS, ('trunk', 'R thigh', 'L thigh', 'R shin', 'L shin'),
+                          strict=True))
 JOINT_LABELS = {'right_hip': 'R hip', 'left_hip': 'L hip',
                 'right_knee': 'R knee', 'left_knee': 'L knee'}
 

@@ -29,9 +29,9 @@ from gait_record.run_data import RunData
 
 __all__ = ['Analysis', 'render_report', 'write_analysis', 'write_report']
 
-_SEG_ROW = {'trunk': 'trunk', 'right_thigh': 'right thigh (seed: "right hip")',
-            'left_thigh': 'left thigh (seed: "left hip")', 'right_shin': 'right shin',
-            'left_shin': 'left shin'}
+_SEG_ROW = dict(zip(SEGMENTS, ('trunk', 'right thigh (seed: "right hip")',
+                               'left thigh (seed: "left hip")', 'right shin', 'left shin'),
+                    strict=True))
 
 
 class Analysis(NamedTuple):

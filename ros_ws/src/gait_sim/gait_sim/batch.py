@@ -300,6 +300,8 @@ def load_grid(path: str | Path, node_classes: Iterable[type] | None = None) -> G
         tree = yaml.safe_load(p.read_text(encoding='utf-8'))
     except OSError as err:
         raise GaitInputError(f'{p}: cannot read grid file ({err.strerror})') from None
+    except UnicodeDecodeError:
+        raise GaitInputError(f'{p}: not a UTF-8 text file') from None
     except yaml.YAMLError as err:
         raise GaitInputError(f'{p}: not valid YAML ({err})'.replace('\n', ' ')) from None
     return parse_grid(tree, node_classes, source=str(p))
@@ -359,6 +361,8 @@ def resolve_trials(
             lines = lf.read_text(encoding='utf-8').splitlines()
         except OSError as err:
             raise GaitInputError(f'{lf}: cannot read trial list ({err.strerror})') from None
+        except UnicodeDecodeError:
+            raise GaitInputError(f'{lf}: not a UTF-8 text file') from None
         for number, line in enumerate(lines, 1):
             entry = line.split('#', 1)[0].strip()
             if entry:

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 from pathlib import Path
 
 
@@ -32,6 +33,37 @@ def positive_int(text: str) -> int:
 def existing_file(text: str) -> Path:
     """A path to an existing regular file."""
     path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: is a directory, expected a file')
     if not path.is_file():
         raise argparse.ArgumentTypeError(f'{text}: no such file')
+    return path
+
+
+def _nearest_existing(path: Path) -> Path:
+    for parent in (path, *path.parents):
+        if parent.exists():
+            return parent
+    return Path('.')
+
+
+def output_dir(text: str) -> Path:
+    """A directory to write into: existing, or creatable below a writable directory."""
+    path = Path(text)
+    base = _nearest_existing(path)
+    if not base.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: {base} exists and is not a directory')
+    if not os.access(base, os.W_OK | os.X_OK):
+        raise argparse.ArgumentTypeError(f'{text}: {base} is not writable')
+    return path
+
+
+def output_file(text: str) -> Path:
+    """A file to (over)write: not a directory, its folder existing or creatable."""
+    path = Path(text)
+    if path.is_dir():
+        raise argparse.ArgumentTypeError(f'{text}: is a directory, expected a file name')
+    if path.exists() and not os.access(path, os.W_OK):
+        raise argparse.ArgumentTypeError(f'{text}: not writable')
+    output_dir(str(path.parent))
     return path

@@ -3,9 +3,8 @@
 from __future__ import annotations
 
 import argparse
-from pathlib import Path
 
-from gait_sim.cli._types import existing_file, positive_int
+from gait_sim.cli._types import existing_file, output_dir, positive_int
 
 DESCRIPTION = 'run trials x a settings grid (local processes or Dask); tables and summary'
 
@@ -23,7 +22,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='settings grid: "<node>.<param>", "*.<param>", mode, steps, '
                              'mass_kg or height_m, each with a list of values; default: one '
                              'setting (the base)')
-    parser.add_argument('--out', type=Path, required=True, metavar='DIR',
+    parser.add_argument('--out', type=output_dir, required=True, metavar='DIR',
                         help='batch folder (re-running it skips complete runs)')
     parser.add_argument('--config', type=existing_file, metavar='YAML',
                         help='ROS 2 parameter file applied to every run (grid values win)')

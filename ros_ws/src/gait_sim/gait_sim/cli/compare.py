@@ -31,6 +31,7 @@ from gait_record.metrics import (
 )
 from gait_record.report import write_analysis
 from gait_record.run_data import RunData, load_run, resolve_bag_dir
+from gait_sim.cli._types import output_dir
 
 __all__ = [
     'DESCRIPTION',
@@ -62,7 +63,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         'bags', nargs='+', metavar='BAG',
         help='rosbag2 bag directory (metadata.yaml + .mcap), or a run directory holding bag/')
     parser.add_argument(
-        '--out', type=Path, metavar='DIR', default=None,
+        '--out', type=output_dir, metavar='DIR', default=None,
         help='output directory (default: beside the bag; several bags: DIR/<label>/ per bag'
              ' and summary.md, summary.csv in DIR)')
 

@@ -2,7 +2,8 @@
 
 Every verb module has ``DESCRIPTION``, ``add_arguments(parser)`` and ``main(args) -> int``.
 A ``GaitInputError`` (bad file, setting or value) prints one line and returns 2, like
-argparse's own usage errors; Ctrl-C returns 130; anything else is a bug and keeps its
+argparse's own usage errors; so does an ``OSError`` (an output path the file system refuses:
+permissions, a full disk); Ctrl-C returns 130; anything else is a bug and keeps its
 traceback.
 """
 
@@ -50,6 +51,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return int(module.main(args))
     except GaitInputError as err:
         print(f'{PROG}: error: {err}', file=sys.stderr)
+        return 2
+    except OSError as err:  # the file system refused an output path (permissions, space, ...)
+        where = f'{err.filename}: ' if err.filename else ''
+        print(f'{PROG}: error: {where}{err.strerror or err}', file=sys.stderr)
         return 2
     except KeyboardInterrupt:
         print(f'{PROG}: interrupted', file=sys.stderr)
