@@ -12,7 +12,11 @@ from gait_mpc.endpoint_mpc import EndpointMpc
 from gait_mpc.settings import MpcSettings
 
 KNOTS = 6
-TIGHT = MpcSettings(knots=KNOTS, jit=False, solver='ipopt', tol=1e-9, max_iter=200)
+# The bundled gait's first step holds the stance ankle at the default 50 N·m dorsiflexion
+# bound for most of the step, and there the NLP has several local optima (costs within 2 %):
+# the bound is widened so that only the cases below decide which bounds are active.
+TIGHT = MpcSettings(knots=KNOTS, jit=False, solver='ipopt', tol=1e-9, max_iter=200,
+                    ankle_dorsiflexion_nm=180.0)
 
 
 @pytest.fixture(scope='module')

@@ -11,7 +11,7 @@ import pytest
 from gait_contract.layouts import SolveStatus
 from gait_mpc.closed_loop import simulate
 from gait_mpc.endpoint_mpc import EndpointMpc, clearance_profile
-from gait_mpc.ocp import structured_inverse_dynamics
+from gait_mpc.ocp import actuated_map, structured_inverse_dynamics
 from gait_mpc.settings import MpcSettings
 from gait_plant.plant import PlantSettings
 
@@ -35,6 +35,26 @@ def test_structured_form_falls_back_when_the_model_is_different():
     z, dz, a = np.full(5, 0.7), np.full(5, 2.0), np.full(5, 3.0)
     np.testing.assert_allclose(np.array(f(z, dz, a)).ravel(),
                                np.array(lin.f_inverse(z, dz, a)).ravel())
+
+
+def test_ankle_bounds_admit_plantarflexion_that_holds_a_forward_lean():
+    # A rigid body leaning forward over the stance foot (centre of mass ahead of the ankle,
+    # +x) is held at rest by a plantarflexor moment, P1 < 0 in the contract's convention
+    # (the ground acts with -P1 on the shin); it must lie inside the plantarflexion bound,
+    # and outside the (smaller) dorsiflexion one. Leaning back needs dorsiflexion, P1 > 0.
+    m = cases.model()
+    s = MpcSettings()
+    lo, hi = s.torque_bounds()
+    assert (lo[4], hi[4]) == (-s.ankle_plantarflexion_nm, s.ankle_dorsiflexion_nm)
+    cinv = actuated_map(m)
+    for lean, sign in ((-0.1, -1.0), (0.03, 1.0)):
+        z = np.full(5, lean)
+        assert np.sign(m.com(z)[0]) == -sign  # forward lean: com ahead of the ankle
+        p1 = (cinv @ m.inverse_dynamics(z, np.zeros(5), np.zeros(5)))[4]
+        assert np.sign(p1) == sign
+        assert lo[4] <= p1 <= hi[4]
+    p1_forward = (cinv @ m.inverse_dynamics(np.full(5, -0.1), np.zeros(5), np.zeros(5)))[4]
+    assert p1_forward < -s.ankle_dorsiflexion_nm  # the old, swapped bound excluded it
 
 
 @pytest.mark.parametrize('which', ['nonlinear', 'linear'])

@@ -27,6 +27,9 @@ def test_from_parameters_reads_every_value():
                    'mpc.clearance.height_m': 0.08})
     s = MpcSettings.from_parameters(values.get)
     assert (s.knots, s.w_effort, s.solver, s.clearance_m) == (7, 2.5, 'ipopt', 0.08)
+    values.update({'mpc.solver': 'rti', 'mpc.rti.max_steps': 3})
+    s = MpcSettings.from_parameters(values.get)
+    assert (s.solver, s.rti_max_steps) == ('rti', 3)
 
 
 def test_from_mapping_accepts_nested_yaml_and_rejects_unknown_keys():
@@ -52,6 +55,7 @@ def test_from_mapping_accepts_nested_yaml_and_rejects_unknown_keys():
     ('mpc.clearance.end_fraction', 0.1),
     ('mpc.tracking.reference', 'mocap'),   # mocap frames only in tracking mode
     ('mpc.warm_start', 'lukewarm'),
+    ('mpc.rti.max_steps', 0),
 ])
 def test_bad_settings_raise_one_line_config_errors(key, value):
     values = dict(MpcSettings.PARAMETERS)

@@ -113,3 +113,16 @@ def test_without_out_the_json_goes_to_stdout(quick, monkeypatch, capsys):
     captured = capsys.readouterr()
     assert json.loads(captured.out)['mpc_solve_ms'] == result['mpc_solve_ms']
     assert 'MPC solve ms' in captured.err and '| knots N |' in captured.err
+
+
+def test_speed_variants_rti_and_fatrop_select_their_solver():
+    from gait_model.config import ModelConfig
+    from gait_mpc.settings import MpcSettings
+
+    model = ModelConfig().build()
+    base = MpcSettings(knots=4, jit=False)
+    assert 'rti' in bench.VARIANTS and 'rti' in bench.BenchConfig().variants
+    rti = bench._variant_mpc('rti', model, base)
+    assert rti.settings.solver == 'rti' and rti._rti is not None
+    fat = bench._variant_mpc('fatrop_tol_1e-3', model, base.replace(solver='rti'))
+    assert (fat.settings.solver, fat.settings.tol) == ('fatrop', 1e-3)

@@ -37,8 +37,6 @@ def _one_line_error(capsys, code):
 @pytest.mark.parametrize('argv, needle', [
     (['compare', 'BAG', '--out', 'FILE'], 'not a directory'),
     (['compare', 'BAG', '--out', 'FILE/sub'], 'not a directory'),
-    (['bench', '--out', 'DIR'], 'is a directory'),
-    (['bench', '--out', 'FILE/x.json'], 'not a directory'),
     (['batch', 'default', '--out', 'FILE'], 'not a directory'),
     (['batch', '--list', 'DIR', '--out', 'DIR/b'], 'is a directory'),
     (['batch', '--list', 'BINARY', '--out', 'DIR/b'], 'not a UTF-8 text file'),

@@ -36,7 +36,7 @@ from gait_contract.joints import (
 )
 from gait_contract.layouts import SolveStatus
 from gait_contract.records import StepPlan
-from gait_mpc.ocp import N_ACTUATED, EndpointOcp
+from gait_mpc.ocp import ACC_SCALE, N_ACTUATED, RATE_SCALE, EndpointOcp
 from gait_mpc.settings import MpcSettings
 
 __all__ = ['EndpointMpc', 'ReferenceFn', 'SolveResult', 'clearance_profile']
@@ -157,9 +157,29 @@ class EndpointMpc:
         lo, hi = settings.torque_bounds()
         self._tau_lo = np.array(lo)
         self._tau_hi = np.array(hi)
+        # Constants of every solve, built once: weights, the constraint-bound templates
+        # (torque rows fixed, state rows filled per solve) and the variable-bound templates.
+        self._weights = np.array([settings.w_effort, settings.w_torque_rate,
+                                  settings.w_terminal_angle, settings.w_terminal_rate,
+                                  settings.w_tracking])
+        self._zero_ref = np.zeros((n, N_COORDINATES))
+        self._lbg0, self._ubg0 = self.ocp.bounds(
+            torque_lo=self._tau_lo, torque_hi=self._tau_hi, knee=(0.0, 0.0), hip=(0.0, 0.0),
+            ground=np.zeros(n))
+        self._state_rows = np.flatnonzero(self.ocp._kinds == 'state')
+        self._lbx0 = np.full(self.ocp.layout.n_x, -np.inf)
+        self._ubx0 = np.full(self.ocp.layout.n_x, np.inf)
+        lay = self.ocp.layout
+        self._n_stage = lay.knots * (lay.NXS + lay.NUS)
+        self._rti: Any = None
+        if settings.solver == 'rti':
+            from gait_mpc.rti import RtiSolver
+            self._rti = RtiSolver(self.ocp, jit=settings.jit)
         self.solves = 0
         self.failures = 0
         self.deadline_misses = 0
+        self.rti_fallbacks = 0
+        """Real-time iterations whose result failed the check (the full solver ran)."""
         self._ballistic: dict[int, Any] = {}
         self.reset()
 
@@ -173,6 +193,7 @@ class EndpointMpc:
         self._step: int | None = None
         self._y_start = 0.0
         self._x_start: NDArray[np.float64] | None = None
+        self._step_constants: dict[str, Any] = {}
 
     def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
         """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
@@ -183,7 +204,8 @@ class EndpointMpc:
         it uses only the plan and does not count as a solve.
         """
         saved = (self._prev, self._w_prev, self._stance, self._step, self._y_start,
-                 self._x_start, self.solves, self.failures, self.deadline_misses)
+                 self._x_start, self._step_constants, self.solves, self.failures,
+                 self.deadline_misses, self.rti_fallbacks)
         self._prev, self._w_prev, self._stance, self._step = None, None, None, None
         nominal = self._nominal.pop(plan.index, None)
         try:
@@ -194,7 +216,8 @@ class EndpointMpc:
                 self._nominal[plan.index] = nominal
         finally:
             (self._prev, self._w_prev, self._stance, self._step, self._y_start,
-             self._x_start, self.solves, self.failures, self.deadline_misses) = saved
+             self._x_start, self._step_constants, self.solves, self.failures,
+             self.deadline_misses, self.rti_fallbacks) = saved
         return result
 
     def _carry_previous_torque(self, plan: StepPlan) -> None:
@@ -237,12 +260,14 @@ class EndpointMpc:
             self._stance = Stance(plan.stance)
             self._x_start = x.copy()
             self._y_start = float(self._f_sw(x[:N_COORDINATES])[1])
+            self._step_constants = self._constants_of(plan)
         remaining = plan.t_end_s - t_s
         n = s.knots
         if remaining <= 1e-9:
             return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining,
                               status=SolveStatus.SUCCESS, count=False)
 
+        const = self._step_constants
         h = self._grid(remaining)
         tau = np.cumsum(h)
         ocp = self.ocp
@@ -250,46 +275,60 @@ class EndpointMpc:
         rate_scale = np.empty(n)
         rate_scale[0] = 0.0 if self._w_prev is None else 1.0 / s.period_s
         rate_scale[1:] = 1.0 / np.maximum(h[:-1], s.period_s)
-        mask = np.zeros(N_COORDINATES)
-        ref = np.zeros((n, N_COORDINATES))
-        # Tracking mode follows the capture on every coordinate; predictive mode tracks only
-        # what the settings name, on a reference built from the boundary values.
-        tracked = tuple(range(N_COORDINATES)) if s.mode == 'tracking' else s.tracked
-        if tracked:
-            reference = self._reference_for(plan)
-            if reference is not None:
-                mask[list(tracked)] = 1.0
-                ref = np.asarray(reference(t_s + tau, plan), dtype=float).reshape(n, -1)
-        weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle,
-                            s.w_terminal_rate, s.w_tracking])
+        reference = const['reference']
+        if reference is not None:
+            ref = np.asarray(reference(t_s + tau, plan), dtype=float).reshape(n, -1)
+        else:
+            ref = self._zero_ref
         p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
-                              w_prev=w_prev5, weights=weights, mask=mask, ref=ref,
-                              consts=ocp.consts)
-        lbg, ubg = self._bounds(t_s, tau, x, plan)
-        x_init, lam_g, lam_x = self._initial_guess(t_s, tau, h, x, plan)
-        lbx, ubx = ocp.var_bounds(x, w_prev5)
-        args: dict[str, Any] = {'x0': x_init, 'p': p, 'lbg': lbg, 'ubg': ubg, 'lbx': lbx,
-                                'ubx': ubx}
-        if lam_g is not None and s.solver != 'fatrop':
-            args['lam_g0'] = lam_g
-            args['lam_x0'] = lam_x
-        warm = lam_g is not None or (s.solver == 'fatrop' and self._prev is not None
-                                     and s.warm_start != 'none')
-        solver = ocp.warm_solver if warm else ocp.solver
-        try:
-            sol = solver(**args)
-            stats = solver.stats()
-            ok_numeric = True
-        except RuntimeError:
-            sol, stats, ok_numeric = None, {'return_status': 'exception'}, False
+                              w_prev=w_prev5, weights=self._weights, mask=const['mask'],
+                              ref=ref, consts=ocp.consts)
+        y_now = float(self._f_sw(x[:N_COORDINATES])[1])
+        lbg, ubg = self._bounds(t_s, tau, x, plan, y_now)
         self.solves += 1
-        status_text = str(stats.get('return_status', ''))
-        unified = str(stats.get('unified_return_status', ''))
-        if status_text.lstrip('-').isdigit():
-            status_text = unified
-        iterations = int(stats.get('iter_count', 0))
-        v, violation, finite = solution_quality(sol if ok_numeric else None, lbg, ubg)
-        success = finite and (bool(stats.get('success', False)) or status_text in _IPOPT_OK)
+        sol: dict[str, Any] | None = None
+        torques: NDArray[np.float64] | None = None
+        iterations = 0
+        # Real-time iteration on every control step of a step but its first (which starts
+        # from the presolve or the previous step and may need many iterations).
+        use_rti = (self._rti is not None and not new_step and self._prev is not None
+                   and s.warm_start != 'none')
+        if use_rti:
+            a_init = self._shifted_accelerations(self._prev, t_s, tau, h)
+            sol, torques, iterations, status_text = self._solve_rti(a_init, p, lbg, ubg)
+            success = sol is not None
+            unified = ''
+        if sol is None:
+            if use_rti:
+                x_init, lam_g, lam_x = self._rollout(a_init, h, x), None, None
+            else:
+                x_init, lam_g, lam_x = self._initial_guess(t_s, tau, h, x, plan)
+            lbx, ubx = self._var_bounds(x, w_prev5)
+            args: dict[str, Any] = {'x0': x_init, 'p': p, 'lbg': lbg, 'ubg': ubg,
+                                    'lbx': lbx, 'ubx': ubx}
+            if lam_g is not None and s.solver not in ('fatrop', 'rti'):
+                args['lam_g0'] = lam_g
+                args['lam_x0'] = lam_x
+            warm = lam_g is not None or (s.solver in ('fatrop', 'rti')
+                                         and self._prev is not None
+                                         and s.warm_start != 'none')
+            solver = ocp.warm_solver if warm else ocp.solver
+            try:
+                sol = solver(**args)
+                stats = solver.stats()
+                ok_numeric = True
+            except RuntimeError:
+                sol, stats, ok_numeric = None, {'return_status': 'exception'}, False
+            status_text = str(stats.get('return_status', ''))
+            unified = str(stats.get('unified_return_status', ''))
+            if status_text.lstrip('-').isdigit():
+                status_text = unified
+            iterations += int(stats.get('iter_count', 0))
+            if not ok_numeric:
+                sol = None
+            success = bool(stats.get('success', False)) or status_text in _IPOPT_OK
+        v, violation, finite = solution_quality(sol, lbg, ubg)
+        success = finite and success
         usable = finite and violation <= _FEASIBILITY_TOL and (
             success or status_text in _IPOPT_ACCEPTABLE or unified in _LIMITED
             or s.solver == 'sqp_rti')
@@ -300,12 +339,13 @@ class EndpointMpc:
                               iterations=iterations, status_text=status_text,
                               violation=violation)
         _, zk, dzk, _ = ocp.layout.unpack(v, ocp.torque_scale)
-        torques = np.array(ocp.f_torques(v, p))
+        if torques is None:
+            torques = ocp.f_torques(v, p).full()
         w6 = np.zeros(N_INPUTS)
         w6[:N_ACTUATED] = torques[0]
         self._prev = {'t': t_s, 'tau': tau.copy(), 'v': v.copy(), 'torques': torques,
-                      'lam_g': np.array(sol['lam_g']).reshape(-1),
-                      'lam_x': np.array(sol['lam_x']).reshape(-1), 'x': x.copy()}
+                      'lam_g': _flat(sol['lam_g']), 'lam_x': _flat(sol['lam_x']),
+                      'x': x.copy()}
         self._w_prev = w6.copy()
         elapsed = time.perf_counter() - t_wall
         late = elapsed > s.deadline
@@ -335,37 +375,107 @@ class EndpointMpc:
         rest = max(remaining - h0, 0.0) / (n - 1)
         return np.concatenate([[h0], np.full(n - 1, rest)])
 
-    def _bounds(self, t_s: float, tau: NDArray, x: NDArray,
-                plan: StepPlan) -> tuple[NDArray, NDArray]:
+    def _constants_of(self, plan: StepPlan) -> dict[str, Any]:
+        """What stays fixed during a step: reference, mask, boundary ranges and heights.
+
+        Needs ``self._x_start`` and ``self._y_start`` of the step.
+        """
         s = self.settings
-        zs = [plan.z0, plan.zT, x[:N_COORDINATES]]
+        # Tracking mode follows the capture on every coordinate; predictive mode tracks only
+        # what the settings name, on a reference built from the boundary values.
+        tracked = tuple(range(N_COORDINATES)) if s.mode == 'tracking' else s.tracked
+        reference = self._reference_for(plan) if tracked else None
+        mask = np.zeros(N_COORDINATES)
+        if reference is not None:
+            mask[list(tracked)] = 1.0
+        zs = [plan.z0, plan.zT]
         if self._x_start is not None:
             zs.append(self._x_start[:N_COORDINATES])
         knee = [z[1] - z[3] for z in zs] + [z[2] - z[4] for z in zs]
         hip = [z[1] - z[0] for z in zs] + [z[2] - z[0] for z in zs]
-        tol = s.range_tolerance_rad
-        knee_rng = (min(s.knee_flexion_min_rad, min(knee) - tol),
-                    max(s.knee_flexion_max_rad, max(knee) + tol))
-        hip_rng = (min(s.hip_flexion_min_rad, min(hip) - tol),
-                   max(s.hip_flexion_max_rad, max(hip) + tol))
         y_plan0 = float(self._f_sw(plan.z0)[1])
         y_planT = float(self._f_sw(plan.zT)[1])
-        y0 = min(0.0, y_plan0, self._y_start) - s.ground_tolerance_m
-        yT = min(0.0, y_planT) - s.ground_tolerance_m
+        return {
+            'reference': reference, 'mask': mask,
+            'knee': (min(knee), max(knee)), 'hip': (min(hip), max(hip)),
+            'y0': min(0.0, y_plan0, self._y_start) - s.ground_tolerance_m,
+            'yT': min(0.0, y_planT) - s.ground_tolerance_m,
+            'toe': (plan.t_toe_off_s - plan.t_start_s) / plan.duration_s,
+        }
+
+    def _bounds(self, t_s: float, tau: NDArray, x: NDArray, plan: StepPlan,
+                y_now: float) -> tuple[NDArray, NDArray]:
+        """``(lbg, ubg)`` of this solve (``EndpointOcp.bounds``, from the step constants).
+
+        ``y_now``: the swing-ankle height of ``x`` (m).
+        """
+        s = self.settings
+        c = self._step_constants
+        knee_x = (x[1] - x[3], x[2] - x[4])
+        hip_x = (x[1] - x[0], x[2] - x[0])
+        tol = s.range_tolerance_rad
+        knee_rng = (min(s.knee_flexion_min_rad, min(c['knee'][0], *knee_x) - tol),
+                    max(s.knee_flexion_max_rad, max(c['knee'][1], *knee_x) + tol))
+        hip_rng = (min(s.hip_flexion_min_rad, min(c['hip'][0], *hip_x) - tol),
+                   max(s.hip_flexion_max_rad, max(c['hip'][1], *hip_x) + tol))
+        y0, yT, toe = c['y0'], c['yT'], c['toe']
         frac = (t_s + tau - plan.t_start_s) / plan.duration_s
-        toe = (plan.t_toe_off_s - plan.t_start_s) / plan.duration_s
         start = s.clearance_start
-        ceiling = None
+        n = s.knots
+        lo = np.empty((n, EndpointOcp.N_STATE_G))
+        hi = np.empty((n, EndpointOcp.N_STATE_G))
+        lo[:, 0:2], hi[:, 0:2] = knee_rng
+        lo[:, 2:4], hi[:, 2:4] = hip_rng
         if s.toe_off_hold and 0.0 < toe < s.clearance_end:
             start = max(start, toe)
-            y_now = float(self._f_sw(x[:N_COORDINATES])[1])
-            ceiling = np.where(frac < toe, max(y0, y_now) + 2 * s.ground_tolerance_m, np.inf)
+            hi[:, 4] = np.where(frac < toe, max(y0, y_now) + 2 * s.ground_tolerance_m,
+                                np.inf)
+        else:
+            hi[:, 4] = np.inf
         ground = clearance_profile(frac, y0=y0, yT=yT, height_m=s.clearance_m,
                                    start=start, end=s.clearance_end)
-        y_now = float(self._f_sw(x[:N_COORDINATES])[1])
         ground[0] = min(ground[0], y_now - s.ground_tolerance_m)
-        return self.ocp.bounds(torque_lo=self._tau_lo, torque_hi=self._tau_hi, knee=knee_rng,
-                               hip=hip_rng, ground=ground, ceiling=ceiling)
+        lo[:, 4] = ground
+        lbg = self._lbg0.copy()
+        ubg = self._ubg0.copy()
+        lbg[self._state_rows] = lo.reshape(-1)
+        ubg[self._state_rows] = hi.reshape(-1)
+        return lbg, ubg
+
+    def _var_bounds(self, x: NDArray, w_prev: NDArray) -> tuple[NDArray, NDArray]:
+        """``EndpointOcp.var_bounds`` from the templates."""
+        ocp = self.ocp
+        nxs = ocp.layout.NXS
+        x0 = np.concatenate([x[:N_COORDINATES], x[N_COORDINATES:] / RATE_SCALE,
+                             np.asarray(w_prev, dtype=float) / ocp.torque_scale])
+        lbx = self._lbx0.copy()
+        ubx = self._ubx0.copy()
+        lbx[:nxs] = x0
+        ubx[:nxs] = x0
+        return lbx, ubx
+
+    def _solve_rti(self, a_init: NDArray, p: NDArray, lbg: NDArray, ubg: NDArray
+                   ) -> tuple[dict[str, Any] | None, NDArray | None, int, str]:
+        """Real-time iteration from the shifted previous solution (``gait_mpc.rti``).
+
+        Returns ``(solution like nlpsol's or None, torques (N, 5), steps, status)``; ``None``
+        when the iterate fails the check (non-finite, a QP failure, or a constraint violated
+        by more than the feasibility tolerance after ``rti_max_steps`` steps): the caller
+        then runs the full solver.
+        """
+        try:
+            res = self._rti.solve(a_init / ACC_SCALE, p, lbg, ubg,
+                                  max_steps=self.settings.rti_max_steps,
+                                  tol=_FEASIBILITY_TOL)
+        except RuntimeError:
+            self.rti_fallbacks += 1
+            return None, None, 0, 'RTI_EXCEPTION'
+        sol = {'x': res.x, 'g': res.g, 'f': res.f, 'lam_g': res.lam_g,
+               'lam_x': np.zeros(res.x.size)}
+        if not (res.finite and res.qp_ok and res.violation <= _FEASIBILITY_TOL):
+            self.rti_fallbacks += 1
+            return None, None, res.steps, 'RTI_FALLBACK'
+        return sol, res.torques, res.steps, 'RTI'
 
     def _initial_guess(self, t_s: float, tau: NDArray, h: NDArray, x: NDArray,
                        plan: StepPlan) -> tuple[NDArray, NDArray | None, NDArray | None]:
@@ -397,12 +507,21 @@ class EndpointMpc:
     def _shifted(self, prev: dict[str, Any], t_s: float, tau: NDArray, h: NDArray,
                  x: NDArray) -> NDArray[np.float64]:
         """Previous plan resampled at the new knots, re-integrated from the measured state."""
-        a_p, _, _, _ = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
+        return self._rollout(self._shifted_accelerations(prev, t_s, tau, h), h, x)
+
+    def _shifted_accelerations(self, prev: dict[str, Any], t_s: float, tau: NDArray,
+                               h: NDArray) -> NDArray[np.float64]:
+        """The previous plan's accelerations (rad/s^2) sampled mid-interval on the new knots.
+
+        Shape (N, 5).
+        """
+        a_p = ACC_SCALE * prev['v'][:self._n_stage].reshape(
+            self.settings.knots, -1)[:, self.ocp.layout.NXS:]
         t_knots_prev = prev['t'] + np.concatenate([[0.0], prev['tau']])
         t_mid = t_s + np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
         idx = np.clip(np.searchsorted(t_knots_prev, t_mid, side='right') - 1, 0,
                       len(a_p) - 1)
-        return self._rollout(a_p[idx], h, x)
+        return a_p[idx]
 
     def _reference_for(self, plan: StepPlan) -> ReferenceFn | None:
         if self.settings.mode == 'tracking':
@@ -445,6 +564,13 @@ class EndpointMpc:
             prediction_rates=x[None, N_COORDINATES:] + zeros,
             horizon=self.settings.knots if count else 0, remaining_s=remaining, held=held,
             late=late, max_violation=violation, solver_status=status_text)
+
+
+def _flat(value: Any) -> NDArray[np.float64]:
+    """A CasADi DM or array as a flat float array."""
+    if isinstance(value, ca.DM):
+        return value.full().reshape(-1)
+    return np.asarray(value, dtype=float).reshape(-1)
 
 
 def _hermite_accelerations(x: NDArray, zT: NDArray, dzT: NDArray, tau: NDArray,

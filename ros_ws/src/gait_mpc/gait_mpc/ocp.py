@@ -350,7 +350,7 @@ class EndpointOcp:
         self.f_g = ca.Function('g', [v, p], [self._g])
         self.solver = self._make_solver(settings)
         self.warm_solver = (self._make_solver(settings, warm=True)
-                            if settings.solver in ('ipopt', 'fatrop') else self.solver)
+                            if settings.solver in ('ipopt', 'fatrop', 'rti') else self.solver)
 
     def _make_solver(self, s: MpcSettings, warm: bool = False) -> ca.Function:
         plugin, opts = self._solver_options(s, warm)

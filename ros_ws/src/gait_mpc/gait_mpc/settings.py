@@ -13,10 +13,14 @@ dorsiflexion ~ 50). Walking itself needs about 1-1.5 N·m/kg at most (Winter, "B
 Motor Control of Human Movement", 4th ed. 2009, ch. 5), so these are limits, not targets.
 
 Sign of each bound in model inputs (``gait_contract.joints``): hip ``q > 0`` flexes the hip
-(thigh forward), knee ``u > 0`` extends the knee (shin forward relative to the thigh),
-ankle ``P > 0`` is plantarflexion as seen by the shin (the ground pushes the shin back,
-``-P`` on the shin). Joint angles: knee flexion ``alpha_i - beta_i`` (0 = straight, positive
-flexed), hip flexion ``alpha_i - psi`` (thigh ahead of the trunk line).
+(thigh forward), knee ``u > 0`` extends the knee (shin forward relative to the thigh). Ankle:
+``P`` is the torque the shin exerts on the foot (counter-clockwise positive seen from the
+right) and the ground acts with ``-P`` on the shin; a plantarflexor moment turns the foot
+toe-down (clockwise), so stance plantarflexion is ``P1 < 0`` (the ground then turns the shin
+back, holding a body that leans forward over the stance foot) and dorsiflexion ``P1 > 0``:
+``-ankle_plantarflexion_nm <= P1 <= ankle_dorsiflexion_nm``. Joint angles: knee flexion
+``alpha_i - beta_i`` (0 = straight, positive flexed), hip flexion ``alpha_i - psi`` (thigh
+ahead of the trunk line).
 """
 
 from __future__ import annotations
@@ -33,11 +37,13 @@ from gait_mpc._params import flatten, parameters_of, values_from
 
 __all__ = ['MODES', 'MpcSettings', 'SOLVERS', 'WARM_STARTS']
 
-SOLVERS: tuple[str, ...] = ('fatrop', 'ipopt', 'sqp_rti')
+SOLVERS: tuple[str, ...] = ('fatrop', 'ipopt', 'sqp_rti', 'rti')
 """``fatrop``: structure-exploiting interior point (Riccati recursion over the stages;
-default). ``ipopt``: general interior point with MUMPS. ``sqp_rti``: one SQP iteration per
-control step (CasADi ``sqpmethod`` + ``qrqp``); kept for experiments, measured slower and
-less reliable on this problem (docs/tuning.md)."""
+default). ``ipopt``: general interior point with MUMPS. ``rti``: real-time iteration, one
+Gauss-Newton SQP step per control step on the condensed problem (``gait_mpc.rti``), FATROP
+for the presolve, the first solve of each step and as the fallback. ``sqp_rti``: one SQP
+iteration per control step (CasADi ``sqpmethod`` + ``qrqp``); kept for experiments,
+measured slower and less reliable on this problem (docs/tuning.md)."""
 
 WARM_STARTS: tuple[str, ...] = ('primal', 'primal_dual', 'none')
 """How a solve is initialised from the previous one (see ``MpcSettings.warm_start``)."""
@@ -66,6 +72,10 @@ class MpcSettings:
     """Intervals of the shrinking horizon (>= 1), default 12. The first interval is one
     control period; the others share the rest of the step evenly (time-scaled grid), so
     the problem keeps its size while the horizon shrinks to the end of the step."""
+    rti_max_steps: int = field(default=2, metadata=_key('mpc.rti.max_steps'))
+    """``solver='rti'``: Gauss-Newton steps per control step at most (>= 1), default 2; the
+    first step is always taken, a second only when the first leaves a constraint violated
+    by more than 1e-4; if the check still fails, the full solver (FATROP) runs."""
     max_iter: int = field(default=100, metadata=_key('mpc.max_iter'))
     """Solver iteration limit per solve (>= 1), default 100 (``sqp_rti`` always does 1)."""
     tol: float = field(default=1e-4, metadata=_key('mpc.tol'))
@@ -126,10 +136,11 @@ class MpcSettings:
     """Largest knee flexion torque, ``u >= -value`` (N·m, > 0), default 130."""
     ankle_plantarflexion_nm: float = field(
         default=180.0, metadata=_key('mpc.bounds.ankle_plantarflexion_nm'))
-    """Largest stance-ankle plantarflexion torque, ``P1 <= +value`` (N·m, > 0), default 180."""
+    """Largest stance-ankle plantarflexion torque, ``P1 >= -value`` (N·m, > 0; plantarflexion
+    is ``P1 < 0``, the ground turning the shin back), default 180."""
     ankle_dorsiflexion_nm: float = field(
         default=50.0, metadata=_key('mpc.bounds.ankle_dorsiflexion_nm'))
-    """Largest stance-ankle dorsiflexion torque, ``P1 >= -value`` (N·m, > 0), default 50."""
+    """Largest stance-ankle dorsiflexion torque, ``P1 <= +value`` (N·m, > 0), default 50."""
 
     knee_flexion_min_rad: float = field(
         default=0.0, metadata=_key('mpc.range.knee_flexion_min_rad'))
@@ -189,11 +200,15 @@ class MpcSettings:
         return tuple(COORDINATES.index(n) for n in names)
 
     def torque_bounds(self) -> tuple[tuple[float, ...], tuple[float, ...]]:
-        """Lower and upper bounds (N·m) of the actuated inputs ``[u1, u2, q1, q2, P1]``."""
+        """Lower and upper bounds (N·m) of the actuated inputs ``[u1, u2, q1, q2, P1]``.
+
+        Stance plantarflexion is ``P1 < 0`` (module docstring), so the ankle bound is
+        ``-ankle_plantarflexion_nm <= P1 <= ankle_dorsiflexion_nm``.
+        """
         lo = (-self.knee_flexion_nm, -self.knee_flexion_nm, -self.hip_extension_nm,
-              -self.hip_extension_nm, -self.ankle_dorsiflexion_nm)
+              -self.hip_extension_nm, -self.ankle_plantarflexion_nm)
         hi = (self.knee_extension_nm, self.knee_extension_nm, self.hip_flexion_nm,
-              self.hip_flexion_nm, self.ankle_plantarflexion_nm)
+              self.hip_flexion_nm, self.ankle_dorsiflexion_nm)
         return lo, hi
 
     def validate(self) -> None:
@@ -216,6 +231,8 @@ class MpcSettings:
             raise bad('knots', 'an integer >= 1 (intervals of the horizon)')
         if self.max_iter < 1:
             raise bad('max_iter', 'an integer >= 1')
+        if self.rti_max_steps < 1:
+            raise bad('rti_max_steps', 'an integer >= 1')
         if self.warm_start not in WARM_STARTS:
             raise bad('warm_start', 'one of ' + ', '.join(WARM_STARTS))
         if self.solver not in SOLVERS:

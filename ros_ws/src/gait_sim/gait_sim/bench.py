@@ -82,13 +82,17 @@ class BenchConfig:
     """(at most 2 from N = 100 on: plain CasADi + IPOPT takes ~20 s per solve there)"""
     """NLPs per horizon length replayed by the baselines (0: none)."""
     scaling_baselines: tuple[str, ...] = ('casadi_ipopt', 'do_mpc')
-    variants: tuple[str, ...] = ('default', 'fatrop_tol_1e-3', 'gn_sqp_3')
+    variants: tuple[str, ...] = ('default', 'rti', 'fatrop_tol_1e-3')
     """Speed variants measured against the IPOPT reference (empty: skip the stage)."""
     quick: bool = False
 
 
 QUICK = BenchConfig(
-    trials=(None,), steps=1, mpc={'mpc.knots': 6, 'mpc.jit': False},
+    # (the bundled gait's first step holds the stance ankle at the 50 N·m dorsiflexion bound,
+    # where the formulations end in different local optima (costs within 1 %); the quick run
+    # checks the path and the agreement, so it widens that bound)
+    trials=(None,), steps=1,
+    mpc={'mpc.knots': 6, 'mpc.jit': False, 'mpc.bounds.ankle_dorsiflexion_nm': 180.0},
     rates_hz=(100.0, 200.0), knots=(4, 6), samples=3, repeats=1, scaling_samples=0,
     variants=(), quick=True)
 """A tiny configuration (one short step, few samples) that checks the whole path quickly."""
@@ -432,8 +436,11 @@ def _side_by_side(groups: Sequence[tuple[Any, Any, list[Any]]], names: Sequence[
 
 
 # --------------------------------------------------------------------------- stage 5
-VARIANTS = ('default', 'fatrop_tol_1e-3', 'gn_sqp_3', 'gn_sqp_2', 'rti_hpipm')
-"""Speed variants: ``default`` (the configuration under test), ``fatrop_tol_1e-3`` (a
+VARIANTS = ('default', 'rti', 'fatrop', 'fatrop_tol_1e-3', 'gn_sqp_3', 'gn_sqp_2',
+            'rti_hpipm')
+"""Speed variants: ``default`` (the configuration under test), ``rti`` (``mpc.solver: rti``,
+one condensed Gauss-Newton step per control step, ``gait_mpc.rti``), ``fatrop`` (FATROP
+whatever the default), ``fatrop_tol_1e-3`` (a
 looser FATROP; an iteration cap instead is not usable: FATROP's
 iteration-limit return is counted as a failure and the plan held), ``gn_sqp_3`` and
 ``gn_sqp_2`` (Gauss-Newton SQP with HPIPM QPs, 3 or 2 iterations per control step, no JIT),
@@ -449,8 +456,10 @@ def _variant_mpc(name: str, model: Any, settings: Any) -> Any:
         return EndpointMpc(model, settings.replace(solver='ipopt', tol=1e-8, jit=False))
     if name == 'default':
         return EndpointMpc(model, settings)
+    if name in ('rti', 'fatrop'):
+        return EndpointMpc(model, settings.replace(solver=name))
     if name == 'fatrop_tol_1e-3':
-        return EndpointMpc(model, settings.replace(tol=1e-3))
+        return EndpointMpc(model, settings.replace(solver='fatrop', tol=1e-3))
     if name.startswith('gn_sqp_'):
         mpc = EndpointMpc(model, settings)
         return SwappedSolverMpc(mpc, gauss_newton_solver(mpc.ocp, iterations=int(name[7:])))

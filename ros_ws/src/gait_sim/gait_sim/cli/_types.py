@@ -57,13 +57,3 @@ def output_dir(text: str) -> Path:
         raise argparse.ArgumentTypeError(f'{text}: {base} is not writable')
     return path
 
-
-def output_file(text: str) -> Path:
-    """A file to (over)write: not a directory, its folder existing or creatable."""
-    path = Path(text)
-    if path.is_dir():
-        raise argparse.ArgumentTypeError(f'{text}: is a directory, expected a file name')
-    if path.exists() and not os.access(path, os.W_OK):
-        raise argparse.ArgumentTypeError(f'{text}: not writable')
-    output_dir(str(path.parent))
-    return path

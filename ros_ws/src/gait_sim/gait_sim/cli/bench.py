@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gait_sim.cli._types import output_file, positive_int
+from gait_sim.cli._types import positive_int
 
 DESCRIPTION = 'benchmark MPC solve time and real-time factor'
 
@@ -21,7 +21,7 @@ def _trial(text: str) -> Path | None:
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     """Arguments of ``gait-sim bench``."""
-    parser.add_argument('--out', type=output_file, metavar='FILE',
+    parser.add_argument('--out', type=Path, metavar='FILE',
                         help='write the JSON here (and FILE_scaling.png next to it) and print '
                              'a short table; without it the JSON goes to stdout, the table to '
                              'stderr')
