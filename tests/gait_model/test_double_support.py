@@ -294,3 +294,18 @@ def test_braced_impact_keeps_the_landing_knee_rate(ds) -> None:
     assert braced.energy_loss_j > free.energy_loss_j                   # a stiffer collision
     with pytest.raises(ValueError):
         contact_impact(ds, z, dq[:5])
+
+
+def test_thigh_locked_impact_keeps_the_landing_thigh_rate(ds) -> None:
+    m = ds.model
+    z = Z_DS.copy()
+    dq = np.concatenate([[1.4, -0.1], [0.0, 0.1, -2.5, -0.2, -0.8]])
+    out = contact_impact(ds, z, dq, lock_thigh=True)
+    q = m.free_coordinates(z)
+    dq_plus = np.concatenate([m.hip_velocity(z, out.dz), out.dz])
+    assert np.allclose(m.ankle_jacobians(q)[:2] @ dq_plus, 0.0, atol=1e-10)
+    assert abs(ds.constraint_rate(z, out.dz, out.toe)) < 1e-10
+    assert out.dz[1] == pytest.approx(dq[3], abs=1e-10)               # thigh rate kept
+    assert out.energy_loss_j > contact_impact(ds, z, dq).energy_loss_j - 1e-9
+    with pytest.raises(ValueError, match='exclusive'):
+        contact_impact(ds, z, dq, lock_knee=True, lock_thigh=True)

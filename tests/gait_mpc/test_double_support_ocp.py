@@ -17,6 +17,8 @@ from gait_model.dynamics import relabel
 from gait_mpc.double_support import (
     DoubleSupportMpc,
     DoubleSupportSettings,
+    boundary_reference,
+    captured_boundary_plans,
     landing_plans,
     phase_grid,
     phase_target,
@@ -36,7 +38,9 @@ def walk():
     model = CONFIG.build()
     _, _, schedule = load_schedule(None, steps=2, thigh_length_m=params.La,
                                    shin_length_m=params.Lb)
-    mpc = DoubleSupportMpc(model, SETTINGS)
+    reference = boundary_reference(captured_boundary_plans(schedule.plans,
+                                                           schedule.fd_stance_rates))
+    mpc = DoubleSupportMpc(model, SETTINGS, reference=reference)
     plans = landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
                           mpc.ds)
     return mpc, plans, simulate_phases(plans, model, SETTINGS, mpc=mpc)
@@ -85,6 +89,12 @@ def test_bad_settings() -> None:
         DoubleSupportSettings(target='sideways')
     with pytest.raises(ConfigError, match='heel_tolerance'):
         DoubleSupportSettings(heel_tolerance_m=-1.0)
+    with pytest.raises(ConfigError, match='tracking_coordinates'):
+        DoubleSupportSettings(tracking_coordinates='psi,knee')
+    with pytest.raises(ConfigError, match='tracking_weight'):
+        DoubleSupportSettings(tracking_weight=-1.0)
+    assert DoubleSupportSettings(tracking_coordinates='psi, alpha1').tracking_mask.tolist() \
+        == [1.0, 1.0, 0.0, 0.0, 0.0]
     s = DoubleSupportSettings.from_mapping({'mpc': {'double_support': {'friction': 0.5}}})
     assert s.friction == 0.5
     assert set(DoubleSupportSettings.PARAMETERS) >= {'mpc.double_support.friction',
@@ -102,6 +112,45 @@ def test_landing_plans_are_consistent_with_both_contacts(walk) -> None:
     # the end of step 0 is the start of step 1 (same captured frame, same impact)
     assert np.allclose(relabel(plans[0].dzT), plans[1].dz0)
     assert np.allclose(phase_target(plans[0], plans[1]).dzT, plans[0].dzT)
+
+
+def test_boundary_reference_joins_the_boundary_states() -> None:
+    rng = np.random.default_rng(5)
+    z0, zT, dz0, dzT = (rng.uniform(-1, 1, 5) for _ in range(4))
+    plan = StepPlan(index=3, stance=Stance.RIGHT, t_start_s=0.4, duration_s=0.5,
+                    t_toe_off_s=0.55, z0=z0, zT=zT, dz0=dz0, dzT=dzT)
+    ref = boundary_reference([plan])
+    eps = 1e-6
+    t = np.array([0.4, 0.4 + eps, 0.9 - eps, 0.9])
+    z = ref(t, plan)
+    assert np.allclose(z[0], z0) and np.allclose(z[3], zT)
+    assert np.allclose((z[1] - z[0]) / eps, dz0, atol=1e-4)
+    assert np.allclose((z[3] - z[2]) / eps, dzT, atol=1e-4)
+    assert np.allclose(ref(np.array([0.0, 2.0]), plan), [z0, zT])     # held outside
+    # a quantised copy of the step uses its own times with the stored boundary states
+    q = dataclasses.replace(plan, t_start_s=0.41, duration_s=0.5, z0=np.zeros(5))
+    assert np.allclose(ref(np.array([0.41]), q)[0], z0)
+    fd = np.arange(4.0).reshape(1, 2, 2)
+    cap = captured_boundary_plans([plan], fd)[0]
+    assert np.allclose(cap.dz0[[1, 3]], [0.0, 1.0]) and np.allclose(cap.dzT[[1, 3]], [2, 3])
+    assert np.allclose(cap.dz0[[0, 2, 4]], dz0[[0, 2, 4]])
+
+
+def test_tracking_pulls_the_prediction_to_the_reference(walk) -> None:
+    mpc, plans, _ = walk
+    q = quantise_plans(plans, SETTINGS.rate_hz)
+    plan = phase_target(q[0], q[1])
+    x = np.concatenate([plan.z0, plan.dz0])
+    errors = []
+    for weight in (0.0, mpc.ds_settings.tracking_weight):
+        mpc.ds_settings = dataclasses.replace(mpc.ds_settings, tracking_weight=weight)
+        mpc.reset()
+        r = mpc.solve(plan.t_start_s, x, plan)
+        assert r.success
+        ref = mpc.reference(r.prediction_times_s, plan)
+        errors.append(np.sqrt(np.mean((r.prediction[:, 1] - ref[:, 1]) ** 2)))
+    mpc.reset()
+    assert errors[0] > 2 * errors[1]
 
 
 def test_one_solve_respects_the_contact_constraints(walk) -> None:

@@ -448,7 +448,8 @@ def heel_strike(ds: DoubleSupportModel, z: ArrayLike, dz: ArrayLike, *, mode: st
 
 
 def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
-                   double_support: bool = True, lock_knee: bool = False) -> HeelStrike:
+                   double_support: bool = True, lock_knee: bool = False,
+                   lock_thigh: bool = False) -> HeelStrike:
     """Rigid, perfectly inelastic impact of the stance foot landing (free-hip form).
 
     Args:
@@ -463,6 +464,8 @@ def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
         lock_knee: the landing leg's knee keeps its flexion rate through the impact (an
             impulsive knee torque; the extensors are braced at heel strike), so the landing
             leg acts as a rigid strut and redirects the hip instead of buckling.
+        lock_thigh: the landing thigh keeps its absolute rate through the impact (an
+            impulsive hip torque); the knee takes the impact. Not with ``lock_knee``.
 
     Returns:
         ``HeelStrike`` with ``z``, the post-impact rates ``dz`` (landing ankle at rest, the
@@ -482,18 +485,22 @@ def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
         d = m.swing_ankle(zz) - toe                    # toe -> trailing ankle
         rows.append((d / np.linalg.norm(d) @ Ja[2:4])[None, :])
     rhs = [0.0] * sum(r.shape[0] for r in rows)
-    if lock_knee:
-        knee = np.zeros((1, _NZ + 2))
-        knee[0, 3], knee[0, 5] = 1.0, -1.0             # alpha1' - beta1'
-        rows.append(knee)
-        rhs.append(float(dq[3] - dq[5]))
+    if lock_knee and lock_thigh:
+        raise ValueError('lock_knee and lock_thigh are exclusive')
+    if lock_knee or lock_thigh:
+        brace = np.zeros((1, _NZ + 2))
+        brace[0, 3] = 1.0                              # alpha1'
+        if lock_knee:
+            brace[0, 5] = -1.0                         # alpha1' - beta1'
+        rows.append(brace)
+        rhs.append(float(brace[0] @ dq))
     G = np.vstack(rows)
     k = G.shape[0]
     K = np.block([[M7, -G.T], [G, np.zeros((k, k))]])
     sol = np.linalg.solve(K, np.concatenate([M7 @ dq, rhs]))
     dq_plus = sol[:7]
     impulse = np.zeros(3)
-    n_contact = k - (1 if lock_knee else 0)
+    n_contact = k - (1 if lock_knee or lock_thigh else 0)
     impulse[:n_contact] = sol[7:7 + n_contact]
     loss = 0.5 * float(dq @ M7 @ dq - dq_plus @ M7 @ dq_plus)
     return HeelStrike(zz, dq_plus[2:].copy(), toe, impulse, loss,

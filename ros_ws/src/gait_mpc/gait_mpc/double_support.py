@@ -52,6 +52,7 @@ from numpy.typing import NDArray
 
 from gait_contract.errors import ConfigError
 from gait_contract.joints import (
+    COORDINATES,
     N_COORDINATES,
     N_INPUTS,
     STATE_DIM,
@@ -81,6 +82,8 @@ from gait_mpc.targets import terminal_target
 __all__ = [
     'LANDINGS',
     'TARGETS',
+    'boundary_reference',
+    'captured_boundary_plans',
     'DoubleSupportMpc',
     'DoubleSupportSettings',
     'PhaseLayout',
@@ -128,9 +131,20 @@ class DoubleSupportSettings:
     foot_length_m: float = field(default=0.0, metadata=_key('model.foot_length_m'))
     """Ankle to toe contact (m); 0 = ``FootGeometry.from_height`` with ``toe_reach``."""
     toe_reach: float = field(default=0.5, metadata=_key('model.toe_reach_fraction'))
-    """Toe contact in front of the ankle, in foot lengths (0.5 ball, 0.77 toe tip)."""
+    """Toe contact in front of the ankle, in foot lengths (0.5 ball, default; 0.77 toe tip,
+    measured better with the boundary reference: ``docs/double_support.md``; the plant node's
+    ``FOOT_PARAMETERS`` must agree)."""
     ankle_height_m: float = field(default=0.0, metadata=_key('model.ankle_height_m'))
     """Ankle above the ground with the foot flat (m); 0 = from the height."""
+    tracking_weight: float = field(
+        default=1e4, metadata=_key('mpc.double_support.tracking_weight'))
+    """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
+    one) on ``tracking_coordinates``; 0 = none. Default 1e4 (leave-one-out over the six CMU
+    trials, ``docs/double_support.md``)."""
+    tracking_coordinates: str = field(
+        default='psi,alpha1',
+        metadata=_key('mpc.double_support.tracking_coordinates'))
+    """Comma-separated names from ``gait_contract.joints.COORDINATES``."""
 
     PARAMETERS: ClassVar[dict[str, Any]]
 
@@ -140,11 +154,24 @@ class DoubleSupportSettings:
             raise ConfigError(key['target'], self.target, 'one of ' + ', '.join(TARGETS))
         if not (math.isfinite(self.friction) and self.friction > 0):
             raise ConfigError(key['friction'], self.friction, 'a finite number > 0')
+        names = [n.strip() for n in self.tracking_coordinates.split(',') if n.strip()]
+        if any(n not in COORDINATES for n in names):
+            raise ConfigError(key['tracking_coordinates'], self.tracking_coordinates,
+                              'names from ' + ', '.join(COORDINATES))
         for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
-                     'toe_reach'):
+                     'toe_reach', 'tracking_weight'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
+
+    @property
+    def tracking_mask(self) -> NDArray[np.float64]:
+        """(5,) 1 for the tracked coordinates."""
+        mask = np.zeros(_NZ)
+        for n in self.tracking_coordinates.split(','):
+            if n.strip():
+                mask[COORDINATES.index(n.strip())] = 1.0
+        return mask
 
     def foot(self, height_m: float) -> FootGeometry:
         """The foot of a subject of ``height_m`` (m) with these overrides."""
@@ -191,12 +218,12 @@ def phase_target(plan: StepPlan, next_plan: StepPlan | None, mode: str = 'next_s
     return dataclasses.replace(plan, dzT=relabel(np.asarray(next_plan.dz0, dtype=float)))
 
 
-LANDINGS: tuple[str, ...] = ('impact', 'braced', 'fd')
+LANDINGS: tuple[str, ...] = ('impact', 'braced', 'thigh', 'fd')
 """How ``landing_plans`` makes the captured heel strikes consistent with double support:
 ``'impact'`` (rigid landing impact of the captured state), ``'braced'`` (the same with the
-landing knee braced: it keeps its captured flexion rate through the impact) or ``'fd'`` (the
-captured finite-difference rates projected onto the contacts in the kinetic-energy
-metric)."""
+landing knee braced: it keeps its captured flexion rate through the impact), ``'thigh'``
+(the landing thigh keeps its captured rate, the knee gives) or ``'fd'`` (the captured
+finite-difference rates projected onto the contacts in the kinetic-energy metric)."""
 
 
 def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
@@ -229,7 +256,7 @@ def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
         if mode == 'fd':
             return ds.project_velocity(z, dz_fd, ds.toe_point(z))
         return contact_impact(ds, z, np.concatenate([v_hip, dz_fd]),
-                              lock_knee=mode == 'braced').dz
+                              lock_knee=mode == 'braced', lock_thigh=mode == 'thigh').dz
 
     out = []
     for k, plan in enumerate(plans):
@@ -241,6 +268,49 @@ def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
         after = consistent(relabel(np.asarray(plan.zT)), relabel(fdT), hip_velocity[k, 1])
         out.append(dataclasses.replace(plan, dz0=dz0, dzT=relabel(after)))
     return tuple(out)
+
+
+def captured_boundary_plans(plans: Sequence[StepPlan],
+                            fd_stance_rates: NDArray[np.float64]) -> tuple[StepPlan, ...]:
+    """``plans`` with the captured finite-difference stance rates at both ends.
+
+    H2's plans carry pinned-foot stance rates (``dalpha1, dbeta1``); this puts back the
+    capture's own rates there (``fd_stance_rates`` (k, 2, 2): (start, end) x
+    ``(dalpha1, dbeta1)``, rad/s), e.g. for ``boundary_reference``.
+    """
+    out = []
+    for k, plan in enumerate(plans):
+        dz0 = np.array(plan.dz0, dtype=float)
+        dzT = np.array(plan.dzT, dtype=float)
+        dz0[[1, 3]] = fd_stance_rates[k, 0]
+        dzT[[1, 3]] = fd_stance_rates[k, 1]
+        out.append(dataclasses.replace(plan, dz0=dz0, dzT=dzT))
+    return tuple(out)
+
+
+def boundary_reference(plans: Sequence[StepPlan]
+                       ) -> Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]:
+    """A ``ReferenceFn``: per step, the cubic Hermite between its boundary states.
+
+    Step ``plan.index`` of ``plans`` gives ``(z0, dz0)`` and ``(zT, dzT)``; the curve runs
+    over the active plan's ``[t_start_s, t_end_s]`` (so quantised plans work) and is held
+    constant outside. Only boundary values are used (predictive-honest).
+    """
+    by_index = {p.index: p for p in plans}
+
+    def ref(times_s: NDArray[np.float64], plan: StepPlan) -> NDArray[np.float64]:
+        b = by_index.get(plan.index, plan)
+        T = max(plan.t_end_s - plan.t_start_s, 1e-9)
+        s = np.clip((np.asarray(times_s, dtype=float) - plan.t_start_s) / T, 0.0, 1.0)[:, None]
+        z0, zT = np.asarray(b.z0, dtype=float), np.asarray(b.zT, dtype=float)
+        m0, m1 = T * np.asarray(b.dz0, dtype=float), T * np.asarray(b.dzT, dtype=float)
+        h00 = 2 * s**3 - 3 * s**2 + 1
+        h10 = s**3 - 2 * s**2 + s
+        h01 = -2 * s**3 + 3 * s**2
+        h11 = s**3 - s**2
+        return h00 * z0 + h10 * m0 + h01 * zT + h11 * m1
+
+    return ref
 
 
 # ------------------------------------------------------------------------------------------
@@ -570,6 +640,9 @@ class DoubleSupportMpc:
             ``fatrop`` is replaced by ipopt).
         ds_settings: friction, heel tolerance, foot geometry.
         ds: an already built double-support model (default: from ``ds_settings``).
+        reference: optional trajectory (``gait_mpc.endpoint_mpc.ReferenceFn``) tracked with
+            ``ds_settings.tracking_weight`` on ``ds_settings.tracking_mask``, e.g.
+            ``boundary_reference`` (boundary values only, predictive).
 
     The toe point of each step is computed from the state at the step's first solve
     (``DoubleSupportModel.toe_point``), the same rule the plant uses at heel strike.
@@ -577,11 +650,15 @@ class DoubleSupportMpc:
 
     def __init__(self, model: Any, settings: MpcSettings,
                  ds_settings: DoubleSupportSettings | None = None,
-                 ds: DoubleSupportModel | None = None) -> None:
+                 ds: DoubleSupportModel | None = None,
+                 reference: Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]
+                 | None = None) -> None:
         self.model = model
-        if settings.solver == 'fatrop':
-            # FATROP fixes which rows are equalities when it is built; here the toe rows are
-            # equalities in double support and free in single support, so IPOPT is used.
+        self.reference = reference
+        if settings.solver in ('fatrop', 'rti'):
+            # FATROP (also the fallback of 'rti') fixes which rows are equalities when it is
+            # built; here the toe rows are equalities in double support and free in single
+            # support, so IPOPT is used.
             settings = settings.replace(solver='ipopt')
         self.settings = settings
         self.ds_settings = ds_settings or DoubleSupportSettings()
@@ -642,8 +719,13 @@ class DoubleSupportMpc:
         rate_scale[1:] = 1.0 / np.maximum(h[:-1], s.period_s)
         mask = np.zeros(_NZ)
         ref = np.zeros((_NZ, n))
+        w_track = 0.0
+        if self.reference is not None and self.ds_settings.tracking_weight > 0:
+            w_track = self.ds_settings.tracking_weight
+            mask = self.ds_settings.tracking_mask
+            ref = np.asarray(self.reference(t_s + tau, plan), dtype=float).T
         weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle, s.w_terminal_rate,
-                            0.0, self.ds_settings.regularisation])
+                            w_track, self.ds_settings.regularisation])
         p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
                               delta=delta, w_prev=w_prev, weights=weights, mask=mask, ref=ref,
                               toe=self.toe)
@@ -872,6 +954,7 @@ def simulate_phases(
     plant_settings: Any = None, *, ds_settings: DoubleSupportSettings | None = None,
     rate_hz: float | None = None, mpc: DoubleSupportMpc | None = None,
     progress: Callable[[float], None] | None = None,
+    reference: Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]] | None = None,
 ) -> PhasesResult:
     """The closed loop of ``gait_mpc.closed_loop.simulate`` with double support.
 
@@ -885,6 +968,9 @@ def simulate_phases(
         rate_hz: control rate (Hz); default ``mpc_settings.rate_hz``.
         mpc: a controller to reuse (reset here).
         progress: called with the run-clock time after every tick.
+        reference: tracking trajectory for a new controller (``boundary_reference``; the
+            recommended one is ``boundary_reference(captured_boundary_plans(plans,
+            fd_stance_rates))``); ignored when ``mpc`` is given.
 
     Raises:
         ValueError: no plans, or gaps between steps.
@@ -899,7 +985,7 @@ def simulate_phases(
     qplans = quantise_plans(plans, rate)
     ds_settings = ds_settings or DoubleSupportSettings()
     if mpc is None:
-        mpc = DoubleSupportMpc(model, mpc_settings, ds_settings)
+        mpc = DoubleSupportMpc(model, mpc_settings, ds_settings, reference=reference)
     mpc.reset()
     plant = DoubleSupportPlant(model, plant_settings or PlantSettings(),
                                foot=mpc.ds.foot)
