@@ -24,6 +24,7 @@ from rosbags.typesys.base import Nodetype
 
 from gait_contract.conversions import (
     SUPPORTED_TYPES,
+    check_record,
     from_message,
     stamp_to_time,
     time_to_stamp,
@@ -254,6 +255,49 @@ def test_bad_inputs() -> None:
         from_message(msg, DIAGNOSTIC_ARRAY)
     with pytest.raises(ValueError, match='not finite'):
         to_message(JointStateRecord(math.nan, ('trunk',), [0.0]), JOINT_STATE, RCLPY_LIKE)
+
+
+_STRIP = LineStrip('plant', 0, [[0.0, 0.0, 0.0], [1.0, 0.0, 1.0]])
+
+
+@pytest.mark.parametrize(('record', 'msg_type'), [
+    (JointStateRecord(0.5, ('trunk',), [0.0]), JOINT_STATE),
+    (JointStateRecord(math.nan, ('trunk',), [0.0]), JOINT_STATE),
+    (JointStateRecord(3e9, ('trunk',), [0.0]), JOINT_STATE),
+    (JointStateRecord(0.5, ('trunk',), [0.0]), FLOAT64_MULTI_ARRAY),
+    (JointStateRecord(0.5, ('trunk',), [0.0]), 'std_msgs/msg/String'),
+    (MultiArrayRecord.flat(TORQUE_COMMAND, np.zeros(6)), FLOAT64_MULTI_ARRAY),
+    (MultiArrayRecord.flat(TORQUE_COMMAND, np.zeros(6)), MARKER_ARRAY),
+    (MarkerArrayRecord(math.inf, ()), MARKER_ARRAY),
+    (MarkerArrayRecord(math.inf, (_STRIP,)), MARKER_ARRAY),
+    (MarkerArrayRecord(-2.5, (_STRIP,)), MARKER_ARRAY),
+    (DiagnosticRecord(0.0, 'x', 255, ''), DIAGNOSTIC_ARRAY),
+    (DiagnosticRecord(0.0, 'x', -1, ''), DIAGNOSTIC_ARRAY),
+    (DiagnosticRecord(-math.inf, 'x', 0, ''), DIAGNOSTIC_ARRAY),
+])
+def test_check_record_refuses_exactly_what_to_message_refuses(record, msg_type) -> None:
+    def outcome(fn: Any) -> tuple[type, str] | None:
+        try:
+            fn()
+        except (TypeError, ValueError) as err:
+            return type(err), str(err)
+        return None
+
+    expected = outcome(lambda: to_message(record, msg_type, RCLPY_LIKE))
+    assert outcome(lambda: check_record(record, msg_type)) == expected
+
+
+def test_markers_share_constant_parts_but_not_their_own() -> None:
+    strips = (_STRIP, LineStrip('plant', 1, [[2.0, 0.1, 0.0]], rgba=(1.0, 0.0, 0.0, 1.0)))
+    first = to_message(MarkerArrayRecord(0.1, strips), MARKER_ARRAY, RCLPY_LIKE)
+    again = to_message(MarkerArrayRecord(0.2, strips), MARKER_ARRAY, RCLPY_LIKE)
+    a, b = first.markers
+    assert a.pose is b.pose is again.markers[0].pose and a.texture is b.texture
+    assert a.header is b.header and a.header is not again.markers[0].header
+    assert a.points is not again.markers[0].points and a.color is not b.color
+    assert (b.color.r, b.color.g) == (1.0, 0.0) and [p.x for p in b.points] == [2.0]
+    assert from_message(first, MARKER_ARRAY).stamp_s == 0.1
+    assert from_message(again, MARKER_ARRAY).stamp_s == 0.2
 
 
 @pytest.mark.parametrize(('stamp', 'expected'), [

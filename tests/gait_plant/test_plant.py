@@ -149,3 +149,114 @@ def test_non_finite_torques_are_refused():
     plant.set_state(X_MOVING, Stance.RIGHT, 0.0)
     with pytest.raises(ValueError):
         plant.advance(np.full(6, np.nan), 0.01)
+
+
+# -- one compiled call per control interval ------------------------------------------------
+
+def _rk4_oracle(x, w, duration, rate=1000.0):
+    """RK4 step by step in numpy on the model's ``f_ode`` (the loop the plant used to run)."""
+    n = max(1, int(np.ceil(duration * rate - 1e-9)))
+    h = duration / n
+    out = []
+    x = np.asarray(x, dtype=float)
+
+    def f(v):
+        return np.asarray(MODEL.f_ode(v, w)).reshape(-1)
+
+    for _ in range(n):
+        k1 = f(x)
+        k2 = f(x + 0.5 * h * k1)
+        k3 = f(x + 0.5 * h * k2)
+        k4 = f(x + h * k3)
+        x = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        out.append(x)
+    return np.array(out)
+
+
+@pytest.mark.parametrize('duration', [0.01, 0.0037, 0.0005, 0.3])
+def test_one_call_per_interval_is_rk4_step_by_step(duration):
+    w = np.array([5.0, -3.0, 10.0, -8.0, 20.0, 0.0])
+    integ = Rk4Integrator(MODEL, 1000.0)
+    states = integ.advance(X_MOVING, w, duration)
+    expected = _rk4_oracle(X_MOVING, w, duration)
+    assert states.shape == expected.shape == (max(1, round(duration * 1000 + 0.4999)), 10)
+    np.testing.assert_allclose(states, expected, rtol=0, atol=1e-12)
+
+
+def test_compiled_step_and_virtual_machine_agree_and_outputs_are_the_swing_heights():
+    import casadi as ca
+    x = ca.SX.sym('x', 10)
+    out = ca.Function('y', [x], [MODEL.f_swing_ankle(x[:5])])
+    w = np.array([1.0, -2.0, 3.0, 1.0, -5.0, 0.0])
+    vm = Rk4Integrator(MODEL, 1000.0, output=out, jit=False)
+    assert not vm.compiled
+    jit = Rk4Integrator(MODEL, 1000.0, output=out)
+    for duration in (0.01, 0.0123):
+        s_vm, y_vm = vm.advance_outputs(X_MOVING, w, duration)
+        s_jit, y_jit = jit.advance_outputs(X_MOVING, w, duration)
+        np.testing.assert_allclose(s_jit, s_vm, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(y_jit, y_vm, rtol=0, atol=1e-12)
+        assert y_vm.shape == (len(s_vm), 2)
+        np.testing.assert_allclose(y_vm, [MODEL.swing_ankle(s[:5]) for s in s_vm], atol=1e-14)
+
+
+def test_penetration_counts_match_a_sample_by_sample_count():
+    z = np.array([0.0, 0.0, -0.2, 0.0, -0.25])
+    plan = StepPlan(0, Stance.RIGHT, 0.0, 1.0, 0.0, z, z, np.zeros(5), np.zeros(5))
+    plant = Plant(MODEL)
+    plant.reset(plan)
+    tol = plant.settings.ground_tolerance_m
+    samples = events = 0
+    depth = 0.0
+    below = False
+    rng = np.random.default_rng(4)
+    for i in range(60):  # irregular intervals; now and then the floor moves under the foot
+        if i % 4 == 0:
+            plant.stance_ankle = np.array([0.0, rng.uniform(-0.02, 0.3)])
+        for x in plant.advance(np.zeros(6), float(rng.choice([0.01, 0.0037, 0.001, 0.02]))):
+            y = plant.swing_height(x[:5])
+            if y < -tol:
+                samples += 1
+                depth = max(depth, -y)
+                events += not below
+            below = y < -tol
+    assert events >= 2  # the case is not trivial
+    assert (plant.penetration.samples, plant.penetration.events) == (samples, events)
+    assert plant.penetration.max_depth_m == depth
+
+
+def test_compiled_step_is_cached_once_and_falls_back_without_a_compiler(tmp_path, monkeypatch):
+    import shutil
+    if shutil.which('gcc') is None:
+        pytest.skip('no C compiler')
+    cache = tmp_path / 'cache'
+    work = tmp_path / 'work'
+    work.mkdir()
+    monkeypatch.setenv('GAIT_MPC_CACHE', str(cache))
+    monkeypatch.chdir(work)
+    first = Rk4Integrator(MODEL, 1000.0)
+    libraries = sorted(cache.iterdir())
+    assert first.compiled and [p.suffix for p in libraries] == ['.so']  # no temp dirs left
+    stamp = libraries[0].stat().st_mtime_ns
+    assert Rk4Integrator(MODEL, 1000.0).compiled
+    assert sorted(cache.iterdir()) == libraries and libraries[0].stat().st_mtime_ns == stamp
+    monkeypatch.setenv('CC', str(tmp_path / 'no-such-compiler'))
+    fallback = Rk4Integrator(MODEL, 1000.0)
+    assert not fallback.compiled
+    assert list(work.iterdir()) == []  # nothing generated in the working directory
+    w = np.array([5.0, -3.0, 10.0, -8.0, 20.0, 0.0])
+    np.testing.assert_allclose(fallback.advance(X_MOVING, w, 0.01),
+                               first.advance(X_MOVING, w, 0.01), rtol=0, atol=1e-12)
+
+
+def test_fast_function_densifies_and_reuses_its_buffers():
+    from gait_plant.integrator import FastFunction
+    f = FastFunction(MODEL.f_input_matrix)  # sparse output (structural zeros)
+    z1, z2 = X_MOVING[:5], X_MOVING[5:]
+    c1 = f.call(z1)[0].T.copy()
+    np.testing.assert_array_equal(c1, MODEL.input_matrix(z1))
+    view = f.call(z2)[0]
+    np.testing.assert_array_equal(view.T, MODEL.input_matrix(z2))
+    assert f.call(z1)[0] is view  # the same buffer, overwritten
+    with pytest.raises(ValueError):
+        f.call(z1, z2)

@@ -421,3 +421,33 @@ def test_read_errors(tmp_path: Path) -> None:
 def test_topic_types_cover_the_contract() -> None:
     assert {t.msg_type for t in ALL_TOPICS} == {
         JOINT_STATE, FLOAT64_MULTI_ARRAY, MARKER_ARRAY, DIAGNOSTIC_ARRAY}
+
+
+def test_direct_write_path_gives_the_bytes_of_rosbags_writer(
+    tmp_path: Path, bag: dict[str, Any]
+) -> None:
+    """``BagWriter.write`` packs Message records itself; rosbags' Writer.write and
+    McapWriter.write (with the chunk closed at ``chunk_size``) are the oracle."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.rosbag2.storage_mcap import McapWriter
+
+    from gait_record.bag import _McapStorage
+
+    class Reference(_McapStorage):
+        def write(self, connection: Any, timestamp: int, data: Any) -> None:
+            McapWriter.write(self, connection, timestamp, data)
+            if self.chunk.bio.tell() >= self.chunk_size:
+                self.close_chunk()
+
+    out = tmp_path / 'run_bag'  # the same name: the file name is inside metadata.yaml
+    with BagWriter(out, metadata=METADATA, chunk_size=CHUNK) as writer:
+        writer._writer.storage.__class__ = Reference
+        for topic in ALL_TOPICS:
+            writer.add_topic(topic)
+        for name, t_ns, rec in bag['written']:
+            topic = next(t for t in ALL_TOPICS if t.name == name)
+            Writer.write(writer._writer, writer._connections[name], t_ns,
+                         encode_record(rec, topic.msg_type))
+        writer.set_metadata('realtime_factor', '12.5')
+    assert (out / 'run_bag.mcap').read_bytes() == bag['mcap'].read_bytes()
+    assert (out / 'metadata.yaml').read_text() == (bag['dir'] / 'metadata.yaml').read_text()

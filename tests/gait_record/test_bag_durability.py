@@ -240,14 +240,15 @@ def test_signal_during_a_write_is_held_until_the_write_is_done(tmp_path: Path) -
     data = encode_record(JointStateRecord(0.0, SEGMENTS, np.zeros(5)), TOPIC.msg_type)
     with durable_signals(), BagWriter(tmp_path / 'b') as writer:
         writer.add_topic(TOPIC)
-        inner = writer._writer.write
+        storage = writer._writer.storage
+        inner = storage.write
 
         def write_then_signal(*args: object) -> None:
             os.kill(os.getpid(), signal.SIGINT)
             time.sleep(0.05)  # the handler runs here, inside the write
             inner(*args)
 
-        writer._writer.write = write_then_signal  # type: ignore[method-assign]
+        storage.write = write_then_signal  # type: ignore[method-assign]
         with pytest.raises(KeyboardInterrupt):
             writer.write(TOPIC.name, data, 7)
         assert writer.message_count == 1

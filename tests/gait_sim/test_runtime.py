@@ -8,6 +8,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gait_contract.conversions import to_message
 from gait_contract.errors import ConfigError
 from gait_contract.layouts import ArrayLayout
 from gait_contract.records import JointStateRecord, MultiArrayRecord
@@ -18,7 +19,7 @@ from gait_contract.topics import (
     QosProfile,
     Topic,
 )
-from gait_record.schemas import deserialize, serialize, typestore
+from gait_record.schemas import ROSBAGS_TYPES, deserialize, serialize, typestore
 from gait_sim.runtime import LocalRuntime
 
 PING = Topic('/test/ping', FLOAT64_MULTI_ARRAY, RELIABLE, 'ping', 'test')
@@ -484,6 +485,34 @@ def test_messages_are_real_rosbags_messages_and_raw_subscribers_get_their_cdr() 
     assert [ns for _, ns in raw] == [100_000_000, 200_000_000]
     assert all(type(m) is typestore.types[FLOAT64_MULTI_ARRAY]
                for name, m, _ in seen if name == PING.name)
+
+
+def test_one_encoding_per_message_for_all_raw_subscribers_and_bad_records_raise() -> None:
+    got: list[tuple[str, bytes]] = []
+
+    class TwoRaw:
+        NAME = 'tworaw'
+        PARAMETERS: dict[str, Any] = {}
+
+        def __init__(self, ctx: Any) -> None:
+            for tag in ('a', 'b'):
+                ctx.create_raw_subscription(
+                    STATE, lambda data, ns, tag=tag: got.append((tag, data)))
+
+    rt = LocalRuntime()
+    rt.add_node(TwoRaw)
+    ping = rt.add_node(Ping)
+    rt.run(0.1)
+    (ta, a), (tb, b) = got
+    assert (ta, tb) == ('a', 'b') and a is b  # encoded once, shared
+    record = JointStateRecord(0.1, ('a',), [1.0])
+    assert a == serialize(to_message(record, JOINT_STATE, ROSBAGS_TYPES), JOINT_STATE)
+    with pytest.raises(TypeError, match='JointStateRecord'):
+        ping.state.publish(rec(1.0))  # raises in the publishing callback, queues nothing
+    with pytest.raises(ValueError, match='not finite'):
+        ping.state.publish(JointStateRecord(float('nan'), ('a',), [1.0]))
+    rt.run(0.1)
+    assert len(got) == 2
 
 
 def test_same_inputs_give_byte_identical_messages() -> None:

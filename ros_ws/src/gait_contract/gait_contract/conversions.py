@@ -24,6 +24,12 @@ Mapping (type names are ROS 2 names, e.g. ``sensor_msgs/msg/JointState``):
 * ``DiagnosticRecord`` <-> ``diagnostic_msgs/msg/DiagnosticArray`` with one
   ``DiagnosticStatus`` (``level`` is a ``byte``; ``values`` are ``KeyValue`` pairs).
   Reading takes the first status; an array without status is a ``ValueError``.
+
+Messages are built to be read, not modified: the message classes of a flavour are looked up
+once, and the constant sub-messages of a ``Marker`` (identity pose, zero lifetime, the empty
+texture and mesh) and the header of a ``MarkerArray`` are shared between its markers and
+between the messages built with one flavour. ``check_record`` performs the checks of
+``to_message`` without building anything (for encoders that write bytes directly).
 """
 
 from __future__ import annotations
@@ -48,6 +54,7 @@ __all__ = [
     'SUPPORTED_TYPES',
     'MessageTypes',
     'Record',
+    'check_record',
     'from_message',
     'stamp_to_time',
     'time_to_stamp',
@@ -129,15 +136,64 @@ def _byte(types: MessageTypes, value: int) -> Any:
     return make(value) if make is not None else bytes([value])
 
 
-def _header(types: MessageTypes, stamp_s: float, frame_id: str) -> Any:
-    sec, nanosec = stamp_to_time(stamp_s)
-    time_cls = types.msg_class(TIME)
-    return types.msg_class(HEADER)(stamp=time_cls(sec=sec, nanosec=nanosec), frame_id=frame_id)
+class _Flavour:
+    """Per ``MessageTypes``: its classes, looked up once, and shared constant sub-messages."""
+
+    def __init__(self, types: MessageTypes) -> None:
+        self.types = types
+        self._classes: dict[str, type] = {}
+        self._marker_constants: dict[str, Any] | None = None
+
+    def cls(self, type_name: str) -> type:
+        found = self._classes.get(type_name)
+        if found is None:
+            found = self._classes[type_name] = self.types.msg_class(type_name)
+        return found
+
+    def header(self, stamp_s: float, frame_id: str) -> Any:
+        sec, nanosec = stamp_to_time(stamp_s)
+        return self.cls(HEADER)(stamp=self.cls(TIME)(sec=sec, nanosec=nanosec),
+                                frame_id=frame_id)
+
+    def marker_constants(self) -> dict[str, Any]:
+        """The keyword arguments every ``LINE_STRIP`` marker shares (built once)."""
+        if self._marker_constants is None:
+            types, cls = self.types, self.cls
+            marker = cls(MARKER)
+            point = cls(POINT)
+            self._marker_constants = {
+                'type': int(marker.LINE_STRIP),
+                'action': int(marker.ADD),
+                'pose': cls(POSE)(
+                    position=point(x=0.0, y=0.0, z=0.0),
+                    orientation=cls(QUATERNION)(x=0.0, y=0.0, z=0.0, w=1.0)),
+                'lifetime': cls(DURATION)(sec=0, nanosec=0),
+                'frame_locked': False,
+                'texture_resource': '',
+                'texture': cls(COMPRESSED_IMAGE)(
+                    header=self.header(0.0, ''), format='', data=_uint8_array(types, ())),
+                'text': '',
+                'mesh_resource': '',
+                'mesh_file': cls(MESH_FILE)(filename='', data=_uint8_array(types, ())),
+                'mesh_use_embedded_materials': False,
+            }
+        return self._marker_constants
 
 
-def _joint_state(record: JointStateRecord, types: MessageTypes) -> Any:
-    return types.msg_class(JOINT_STATE)(
-        header=_header(types, record.stamp_s, ''),
+_FLAVOURS: dict[int, _Flavour] = {}
+
+
+def _flavour(types: MessageTypes) -> _Flavour:
+    found = _FLAVOURS.get(id(types))
+    if found is None or found.types is not types:
+        found = _FLAVOURS[id(types)] = _Flavour(types)
+    return found
+
+
+def _joint_state(record: JointStateRecord, fl: _Flavour) -> Any:
+    types = fl.types
+    return fl.cls(JOINT_STATE)(
+        header=fl.header(record.stamp_s, ''),
         name=list(record.names),
         position=types.float_array(record.position),
         velocity=types.float_array(record.velocity),
@@ -145,71 +201,57 @@ def _joint_state(record: JointStateRecord, types: MessageTypes) -> Any:
     )
 
 
-def _multi_array(record: MultiArrayRecord, types: MessageTypes) -> Any:
-    dim_cls = types.msg_class(MULTI_ARRAY_DIMENSION)
-    layout = types.msg_class(MULTI_ARRAY_LAYOUT)(
+def _multi_array(record: MultiArrayRecord, fl: _Flavour) -> Any:
+    dim_cls = fl.cls(MULTI_ARRAY_DIMENSION)
+    layout = fl.cls(MULTI_ARRAY_LAYOUT)(
         dim=[dim_cls(label=label, size=size, stride=stride) for label, size, stride in record.dims],
         data_offset=0,
     )
-    return types.msg_class(FLOAT64_MULTI_ARRAY)(layout=layout, data=types.float_array(record.data))
+    return fl.cls(FLOAT64_MULTI_ARRAY)(layout=layout, data=fl.types.float_array(record.data))
 
 
-def _marker(strip: LineStrip, header: Any, types: MessageTypes) -> Any:
-    cls = types.msg_class(MARKER)
-    point_cls = types.msg_class(POINT)
-    duration_cls = types.msg_class(DURATION)
+def _marker(strip: LineStrip, header: Any, fl: _Flavour) -> Any:
+    point_cls = fl.cls(POINT)
     r, g, b, a = (float(c) for c in strip.rgba)
-    empty_image = types.msg_class(COMPRESSED_IMAGE)(
-        header=_header(types, 0.0, ''), format='', data=_uint8_array(types, ()))
-    return cls(
+    return fl.cls(MARKER)(
         header=header,
         ns=strip.ns,
         id=int(strip.id),
-        type=int(cls.LINE_STRIP),
-        action=int(cls.ADD),
-        pose=types.msg_class(POSE)(
-            position=point_cls(x=0.0, y=0.0, z=0.0),
-            orientation=types.msg_class(QUATERNION)(x=0.0, y=0.0, z=0.0, w=1.0),
-        ),
-        scale=types.msg_class(VECTOR3)(x=float(strip.width_m), y=0.0, z=0.0),
-        color=types.msg_class(COLOR_RGBA)(r=r, g=g, b=b, a=a),
-        lifetime=duration_cls(sec=0, nanosec=0),
-        frame_locked=False,
-        points=[point_cls(x=float(x), y=float(y), z=float(z)) for x, y, z in strip.points],
+        scale=fl.cls(VECTOR3)(x=float(strip.width_m), y=0.0, z=0.0),
+        color=fl.cls(COLOR_RGBA)(r=r, g=g, b=b, a=a),
+        points=[point_cls(x=x, y=y, z=z) for x, y, z in np.asarray(strip.points).tolist()],
         colors=[],
-        texture_resource='',
-        texture=empty_image,
         uv_coordinates=[],
-        text='',
-        mesh_resource='',
-        mesh_file=types.msg_class(MESH_FILE)(filename='', data=_uint8_array(types, ())),
-        mesh_use_embedded_materials=False,
+        **fl.marker_constants(),
     )
 
 
-def _marker_array(record: MarkerArrayRecord, types: MessageTypes) -> Any:
-    return types.msg_class(MARKER_ARRAY)(markers=[
-        _marker(strip, _header(types, record.stamp_s, record.frame_id), types)
-        for strip in record.strips
-    ])
+def _marker_array(record: MarkerArrayRecord, fl: _Flavour) -> Any:
+    if not record.strips:
+        return fl.cls(MARKER_ARRAY)(markers=[])
+    header = fl.header(record.stamp_s, record.frame_id)
+    return fl.cls(MARKER_ARRAY)(markers=[_marker(strip, header, fl) for strip in record.strips])
 
 
-def _diagnostic_array(record: DiagnosticRecord, types: MessageTypes) -> Any:
-    if not 0 <= int(record.level) <= 255:
-        raise ValueError(f'diagnostic level {record.level} is not a byte')
-    key_value = types.msg_class(KEY_VALUE)
-    status = types.msg_class(DIAGNOSTIC_STATUS)(
-        level=_byte(types, int(record.level)),
+def _check_level(level: int) -> None:
+    if not 0 <= int(level) <= 255:
+        raise ValueError(f'diagnostic level {level} is not a byte')
+
+
+def _diagnostic_array(record: DiagnosticRecord, fl: _Flavour) -> Any:
+    _check_level(record.level)
+    key_value = fl.cls(KEY_VALUE)
+    status = fl.cls(DIAGNOSTIC_STATUS)(
+        level=_byte(fl.types, int(record.level)),
         name=record.name,
         message=record.message,
         hardware_id=record.hardware_id,
         values=[key_value(key=str(k), value=str(v)) for k, v in record.values],
     )
-    return types.msg_class(DIAGNOSTIC_ARRAY)(
-        header=_header(types, record.stamp_s, ''), status=[status])
+    return fl.cls(DIAGNOSTIC_ARRAY)(header=fl.header(record.stamp_s, ''), status=[status])
 
 
-_TO_MESSAGE: dict[str, tuple[type, Callable[[Any, MessageTypes], Any]]] = {
+_TO_MESSAGE: dict[str, tuple[type, Callable[[Any, _Flavour], Any]]] = {
     JOINT_STATE: (JointStateRecord, _joint_state),
     FLOAT64_MULTI_ARRAY: (MultiArrayRecord, _multi_array),
     MARKER_ARRAY: (MarkerArrayRecord, _marker_array),
@@ -218,6 +260,32 @@ _TO_MESSAGE: dict[str, tuple[type, Callable[[Any, MessageTypes], Any]]] = {
 
 SUPPORTED_TYPES: frozenset[str] = frozenset(_TO_MESSAGE)
 """Message types ``to_message`` and ``from_message`` handle."""
+
+
+def _record_class(msg_type: str) -> type:
+    try:
+        return _TO_MESSAGE[msg_type][0]
+    except KeyError:
+        raise ValueError(f'no conversion for message type {msg_type!r}') from None
+
+
+def check_record(record: Record, msg_type: str) -> None:
+    """Raise what ``to_message(record, msg_type, ...)`` would raise, building nothing.
+
+    Raises:
+        TypeError: ``record`` does not match ``msg_type``.
+        ValueError: unsupported ``msg_type``, or a value the message cannot carry (a stamp
+            that is not finite or does not fit ``builtin_interfaces/Time``, a diagnostic
+            level that is not a byte).
+    """
+    record_cls = _record_class(msg_type)
+    if not isinstance(record, record_cls):
+        raise TypeError(f'{msg_type} needs a {record_cls.__name__}, got {type(record).__name__}')
+    if isinstance(record, DiagnosticRecord):
+        _check_level(record.level)
+    if isinstance(record, JointStateRecord | DiagnosticRecord) or (
+            isinstance(record, MarkerArrayRecord) and record.strips):
+        stamp_to_time(record.stamp_s)
 
 
 def to_message(record: Record, msg_type: str, types: MessageTypes) -> Any:
@@ -232,13 +300,10 @@ def to_message(record: Record, msg_type: str, types: MessageTypes) -> Any:
         TypeError: ``record`` does not match ``msg_type``.
         ValueError: unsupported ``msg_type``, or a value the message cannot carry.
     """
-    try:
-        record_cls, build = _TO_MESSAGE[msg_type]
-    except KeyError:
-        raise ValueError(f'no conversion for message type {msg_type!r}') from None
+    record_cls = _record_class(msg_type)
     if not isinstance(record, record_cls):
         raise TypeError(f'{msg_type} needs a {record_cls.__name__}, got {type(record).__name__}')
-    return build(record, types)
+    return _TO_MESSAGE[msg_type][1](record, _flavour(types))
 
 
 def _stamp(header: Any) -> float:

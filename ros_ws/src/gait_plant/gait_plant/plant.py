@@ -4,7 +4,8 @@
 (``gait_contract.joints``), the stance leg, the run-clock time and the world position of the
 stance ankle. ``advance(w, duration_s)`` integrates with the torques ``w`` held (RK4 at the
 internal rate by default) with the stance ankle pinned, and counts swing-ankle ground
-penetration at every internal step. ``change_stance(new)`` swaps the legs at a step change:
+penetration at every internal step (the heights come out of the same compiled call as the
+states, ``gait_plant.integrator``). ``change_stance(new)`` swaps the legs at a step change:
 
 * ``'relabel'`` (seed mode): ``z, dz -> relabel(z), relabel(dz)``, velocities kept;
 * ``'impact'``: a rigid, perfectly plastic impact of the swing ankle with the ground, the old
@@ -26,6 +27,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any, ClassVar
 
+import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
@@ -38,8 +40,8 @@ from gait_contract.joints import (
     segments_from_coordinates,
 )
 from gait_contract.records import StepPlan
-from gait_model.dynamics import relabel_state
-from gait_plant.integrator import make_integrator
+from gait_model.dynamics import JOINT_POINTS, relabel_state
+from gait_plant.integrator import FastFunction, make_integrator
 
 __all__ = ['IMPACT_MODES', 'INTEGRATORS', 'PenetrationReport', 'Plant', 'PlantSettings']
 
@@ -136,8 +138,16 @@ class Plant:
     def __init__(self, model: Any, settings: PlantSettings | None = None) -> None:
         self.model = model
         self.settings = settings or PlantSettings()
+        x = ca.SX.sym('x', STATE_DIM)
+        swing_y = ca.Function('swing_y', [x], [model.f_swing_ankle(x[:N_COORDINATES])[1]])
         self.integrator = make_integrator(model, self.settings.integrator,
-                                          self.settings.internal_rate_hz)
+                                          self.settings.internal_rate_hz, output=swing_y)
+        self._f_swing = FastFunction(model.f_swing_ankle)
+        self._f_input = FastFunction(model.f_input_matrix)
+        # (a model without stick-figure points, e.g. a linearised test model, can still be
+        # integrated; only ``joint_points`` needs them)
+        f_points = getattr(model, 'f_points', None)
+        self._f_points = None if f_points is None else FastFunction(f_points)
         self.x = np.zeros(STATE_DIM)
         self.stance = Stance.RIGHT
         self.t_s = 0.0
@@ -169,7 +179,7 @@ class Plant:
 
     def swing_height(self, z: NDArray[np.float64]) -> float:
         """Swing-ankle height above the ground (m) for posture ``z`` of the current stance."""
-        return float(self.stance_ankle[1] + np.asarray(self.model.f_swing_ankle(z))[1, 0])
+        return float(self.stance_ankle[1] + self._f_swing.call(z)[0][0, 1])
 
     # -- integration ----------------------------------------------------------------------
     def advance(self, w: NDArray[np.float64], duration_s: float) -> NDArray[np.float64]:
@@ -190,17 +200,16 @@ class Plant:
         if duration_s == 0:
             return self.x[None, :].copy()
         self.w = w.copy()
-        states = self.integrator.advance(self.x, w, duration_s)
-        tol = self.settings.ground_tolerance_m
-        for xs in states:
-            y = self.swing_height(xs[:N_COORDINATES])
-            below = y < -tol
-            if below:
-                self.penetration.samples += 1
-                self.penetration.max_depth_m = max(self.penetration.max_depth_m, -y)
-                if not self._below:
-                    self.penetration.events += 1
-            self._below = below
+        states, swing_y = self.integrator.advance_outputs(self.x, w, duration_s)
+        heights = self.stance_ankle[1] + swing_y[:, 0]
+        below = heights < -self.settings.ground_tolerance_m
+        if below.any():
+            pen = self.penetration
+            pen.samples += int(np.count_nonzero(below))
+            pen.max_depth_m = max(pen.max_depth_m, float(-heights[below].min()))
+            pen.events += int(below[0] and not self._below)
+            pen.events += int(np.count_nonzero(below[1:] & ~below[:-1]))
+        self._below = bool(below[-1])
         self.x = states[-1].copy()
         self.t_s += duration_s
         return states
@@ -239,8 +248,8 @@ class Plant:
     def generalised_torques(self, w: NDArray[np.float64] | None = None) -> NDArray[np.float64]:
         """``Q = C(z) [w; 0; 0]`` (5, N·m), model coordinate order, for the held ``w``."""
         w = self.w if w is None else np.asarray(w, dtype=float)
-        C = np.asarray(self.model.f_input_matrix(self.x[:N_COORDINATES]))[:, :N_INPUTS]
-        return C @ w
+        C = self._f_input.call(self.x[:N_COORDINATES])[0].T.copy()  # (5, 8)
+        return C[:, :N_INPUTS] @ w
 
     def segment_state(self) -> tuple[NDArray, NDArray, NDArray]:
         """``(angles, rates, efforts)`` in anatomical order ``SEGMENTS`` (rad, rad/s, N·m)."""
@@ -251,7 +260,10 @@ class Plant:
 
     def joint_points(self) -> dict[str, NDArray[np.float64]]:
         """Stick-figure points in the world model plane (m): ``gait_model.JOINT_POINTS``."""
-        return self.model.joint_positions(self.x[:N_COORDINATES], self.stance_ankle)
+        if self._f_points is None:
+            raise AttributeError('the plant model has no f_points (stick-figure points)')
+        pts = self._f_points.call(self.x[:N_COORDINATES])[0] + self.stance_ankle
+        return {name: pts[i].copy() for i, name in enumerate(JOINT_POINTS)}
 
     def energy(self) -> float:
         """Total mechanical energy ``T + V`` (J), ``V`` from the stance ankle height."""

@@ -79,6 +79,9 @@ MAX_CHUNK_SIZE = 1024 * 1024
 PARTIAL_METADATA = '.custom_data.partial.json'
 """Sidecar of the custom metadata while a bag is open (removed by ``finish``)."""
 
+_MESSAGE_RECORD = struct.Struct('<BQHIQQ')
+"""MCAP Message record head: opcode, record length, channel id, sequence, log/publish time."""
+
 _RMW_INFINITE = QosTime(9223372036, 854775807)
 """``RMW_DURATION_INFINITE`` as rosbag2 Jazzy writes it (sec, nsec)."""
 
@@ -203,9 +206,27 @@ class _McapStorage(McapWriter):
         write_channel(self.chunk.bio, channel, self.schemas)
 
     def write(self, connection: Connection, timestamp: int, data: bytes | memoryview) -> None:
-        """Append a message; close the chunk once it reaches ``chunk_size`` bytes."""
-        super().write(connection, timestamp, data)
-        if self.chunk.bio.tell() >= self.chunk_size:
+        """Append a message; close the chunk once it reaches ``chunk_size`` bytes.
+
+        The bytes and bookkeeping of rosbags' ``McapWriter.write`` (a Message record: opcode,
+        length, channel id, sequence 0, log and publish time, data), in one pack.
+        """
+        if timestamp < self.message_start_time:
+            self.message_start_time = timestamp
+        if timestamp > self.message_end_time:
+            self.message_end_time = timestamp
+        cid = connection.id
+        self.channel_stats[cid] += 1
+        chunk = self.chunk
+        if timestamp < chunk.message_start_time:
+            chunk.message_start_time = timestamp
+        if timestamp > chunk.message_end_time:
+            chunk.message_end_time = timestamp
+        bio = chunk.bio
+        chunk.msgs[cid].append((timestamp, bio.tell()))
+        bio.write(_MESSAGE_RECORD.pack(0x05, 22 + len(data), cid, 0, timestamp, timestamp))
+        bio.write(data)
+        if bio.tell() >= self.chunk_size:  # <= MAX_CHUNK_SIZE, rosbags' own limit
             self.close_chunk()
 
     def close_chunk(self) -> None:
@@ -358,16 +379,23 @@ class BagWriter:
         """
         with self._lock:
             self._check_open()
-            try:
-                connection = self._connections[topic_name]
-            except KeyError:
-                raise BagWriteError(f'{self.path}: topic {topic_name} was not added') from None
+            connection = self._connections.get(topic_name)
+            if connection is None:
+                raise BagWriteError(f'{self.path}: topic {topic_name} was not added')
             t_ns = int(log_time_ns)
             if not 0 <= t_ns < 2**63:
                 raise BagWriteError(f'{self.path}: log time {log_time_ns} ns out of range')
             entered = _enter_critical()
             try:
-                self._writer.write(connection, t_ns, data)
+                # rosbags' Writer.write without its linear search of the connection list
+                # (uncompressed bags only): storage write, then the counts and time range
+                self._storage.write(connection, t_ns, data)
+                writer = self._writer
+                writer.counts[connection.id] += 1
+                if t_ns < writer.min_timestamp:
+                    writer.min_timestamp = t_ns
+                if t_ns > writer.max_timestamp:
+                    writer.max_timestamp = t_ns
             except OSError as err:
                 raise BagWriteError(f'{self.path}: write failed: {err}') from err
             finally:

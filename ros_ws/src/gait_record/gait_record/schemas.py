@@ -2,8 +2,10 @@
 
 ``ROSBAGS_TYPES`` is the rosbags flavour of ``gait_contract.conversions.MessageTypes``;
 ``serialize``/``deserialize`` are CDR, little endian with the 4-byte encapsulation header,
-byte-identical to what a ROS 2 publisher sends; ``msgdef`` and ``type_hash`` are the schema
-text and the REP-2011 type hash (``RIHS01_...``) that rosbag2 stores for a topic.
+byte-identical to what a ROS 2 publisher sends; ``encode_record`` writes the same bytes
+straight from a record (``gait_record.record_cdr``, no message object); ``msgdef`` and
+``type_hash`` are the schema text and the REP-2011 type hash (``RIHS01_...``) that rosbag2
+stores for a topic.
 """
 
 from __future__ import annotations
@@ -16,7 +18,8 @@ from numpy.typing import NDArray
 from rosbags.typesys import Stores, get_typestore
 from rosbags.typesys.store import Typestore
 
-from gait_contract.conversions import Record, from_message, to_message
+from gait_contract.conversions import Record, from_message
+from gait_record.record_cdr import encode
 
 __all__ = [
     'ROSBAGS_TYPES',
@@ -75,8 +78,12 @@ def deserialize(data: bytes | memoryview, type_name: str) -> Any:
 
 
 def encode_record(record: Record, type_name: str) -> bytes:
-    """CDR bytes of the message carrying ``record`` (``to_message`` + ``serialize``)."""
-    return serialize(to_message(record, type_name, ROSBAGS_TYPES), type_name)
+    """CDR bytes of the message carrying ``record``.
+
+    The bytes of ``serialize(to_message(record, type_name, ROSBAGS_TYPES), type_name)``,
+    written directly (``gait_record.record_cdr.encode``); raises what ``to_message`` raises.
+    """
+    return encode(record, type_name)
 
 
 def decode_record(data: bytes | memoryview, type_name: str) -> Record:

@@ -11,12 +11,14 @@ Semantics (the ROS graph behaves the same way up to scheduling jitter):
   breadth-first: a message goes to the subscriptions that exist when it is published, in
   their creation order, and what those callbacks publish is queued behind it. The whole run is
   deterministic: same nodes, parameters and inputs give the same messages.
-* **Messages.** ``publish(record)`` builds a real ROS 2 message (rosbags' Jazzy type store,
-  ``gait_record.schemas.ROSBAGS_TYPES``) with ``gait_contract.conversions.to_message``; a
-  subscriber gets ``from_message(msg)`` (one record per message, shared by all its
-  subscribers: records are immutable), a raw subscriber gets the CDR bytes of
-  ``gait_record.schemas.serialize`` and the publish time in ns (delivery is instantaneous, so
-  this is also the receive time).
+* **Messages.** ``publish(record)`` checks the record as ``gait_contract.conversions.
+  to_message`` does (errors raise in the publishing callback) and stands for the real ROS 2
+  message ``to_message(record)`` (rosbags' Jazzy type store,
+  ``gait_record.schemas.ROSBAGS_TYPES``), built when first needed: a subscriber gets
+  ``from_message(msg)`` (one record per message, shared by all its subscribers: records are
+  immutable), a raw subscriber gets the CDR bytes (``gait_record.schemas.encode_record``,
+  identical to ``serialize(msg)``, encoded once per message for all raw subscribers) and the
+  publish time in ns (delivery is instantaneous, so this is also the receive time).
 * **QoS.** A transient-local publisher keeps its last ``depth`` messages and a subscription
   created later (a late joiner) gets them, oldest first, queued like any delivery. Volatile
   topics give late joiners nothing. Reliability and depth do not matter in one process
@@ -94,30 +96,36 @@ class RuntimeStats:
 
 
 class _Message:
-    """One published message and its lazily computed record / CDR forms."""
+    """One published record and its lazily built message, delivered record and CDR bytes."""
 
-    __slots__ = ('_cdr', '_record', 'msg', 'stamp_ns', 'topic')
+    __slots__ = ('_cdr', '_msg', '_record', 'published', 'stamp_ns', 'topic')
 
-    def __init__(self, topic: Topic, msg: Any, stamp_ns: int) -> None:
+    def __init__(self, topic: Topic, record: Any, stamp_ns: int) -> None:
         self.topic = topic
-        self.msg = msg
+        self.published = record
         self.stamp_ns = stamp_ns
+        self._msg: Any = None
         self._record: Any = None
         self._cdr: bytes | None = None
 
+    def msg(self, rt: LocalRuntime) -> Any:
+        if self._msg is None:
+            self._msg = rt._to_message(self.published, self.topic.msg_type, rt._types)
+        return self._msg
+
     def record(self, rt: LocalRuntime) -> Any:
         if self._record is None:
-            self._record = rt._from_message(self.msg, self.topic.msg_type)
+            self._record = rt._from_message(self.msg(rt), self.topic.msg_type)
         return self._record
 
     def cdr(self, rt: LocalRuntime) -> bytes:
         if self._cdr is None:
-            self._cdr = bytes(rt._serialize(self.msg, self.topic.msg_type))
+            self._cdr = rt._encode(self.published, self.topic.msg_type)
         return self._cdr
 
 
 class _Subscription:
-    __slots__ = ('callback', 'key', 'node_index', 'raw', 'topic')
+    __slots__ = ('callback', 'key', 'node_index', 'raw', 'stats', 'topic')
 
     def __init__(self, node_index: int, key: CallbackKey, topic: Topic,
                  callback: Callable[..., None], raw: bool) -> None:
@@ -126,10 +134,11 @@ class _Subscription:
         self.topic = topic
         self.callback = callback
         self.raw = raw
+        self.stats: CallbackStats | None = None
 
 
 class _Timer:
-    __slots__ = ('anchor_ns', 'callback', 'k', 'key', 'node_index', 'period_s', 'seq')
+    __slots__ = ('anchor_ns', 'callback', 'k', 'key', 'node_index', 'period_s', 'seq', 'stats')
 
     def __init__(self, node_index: int, seq: int, key: CallbackKey, period_s: float,
                  anchor_ns: int, callback: Callable[[], None]) -> None:
@@ -140,6 +149,7 @@ class _Timer:
         self.anchor_ns = anchor_ns
         self.callback = callback
         self.k = 1
+        self.stats: CallbackStats | None = None
 
     def due_ns(self) -> int:
         return self.anchor_ns + round(self.k * self.period_s * 1e9)
@@ -158,16 +168,22 @@ class _Publisher:
             deque(maxlen=topic.qos.depth) if topic.qos.transient_local else None)
 
     def publish(self, record: Any) -> None:
-        """Convert ``record`` to a ROS 2 message and queue it for every current subscriber."""
+        """Check ``record`` for this topic's message type and queue it for every subscriber."""
         rt = self._rt
-        msg = rt._to_message(record, self.topic.msg_type, rt._types)
-        message = _Message(self.topic, msg, rt._now_ns)
+        topic = self.topic
+        message = _Message(topic, record, rt._now_ns)
+        subs = rt._subs.get(topic.name)
+        if subs and any(sub.raw for sub in subs):
+            message._cdr = rt._encode(record, topic.msg_type)  # checks the record too
+        else:
+            rt._check(record, topic.msg_type)
         if self.history is not None:
             self.history.append(message)
-        for sub in rt._subs.get(self.topic.name, ()):
-            rt._queue.append((sub, message, rt._chain_period_s))
+        if subs:
+            period = rt._chain_period_s
+            rt._queue.extend([(sub, message, period) for sub in subs])
         if rt._observers:
-            rt._observed.append((self.topic, msg, rt._now_ns))
+            rt._observed.append(message)
 
 
 class _Context:
@@ -226,11 +242,11 @@ class _Context:
         self._logger.log(LOG_LEVELS[level], '[%s] %s', self._name, message)
 
 
-def _message_backend() -> tuple[Any, Any, Any, Any]:
-    """``to_message, from_message, ROSBAGS_TYPES, serialize`` (imported when first needed)."""
-    from gait_contract.conversions import from_message, to_message
-    from gait_record.schemas import ROSBAGS_TYPES, serialize
-    return to_message, from_message, ROSBAGS_TYPES, serialize
+def _message_backend() -> tuple[Any, Any, Any, Any, Any]:
+    """``check_record, to_message, from_message, ROSBAGS_TYPES, encode_record`` (lazy import)."""
+    from gait_contract.conversions import check_record, from_message, to_message
+    from gait_record.schemas import ROSBAGS_TYPES, encode_record
+    return check_record, to_message, from_message, ROSBAGS_TYPES, encode_record
 
 
 class LocalRuntime:
@@ -272,8 +288,8 @@ class LocalRuntime:
         self._rate = float(rate)
         self._clock = clock
         self._sleep = sleep
-        self._to_message, self._from_message, self._types, self._serialize = (
-            _message_backend())
+        (self._check, self._to_message, self._from_message, self._types,
+         self._encode) = _message_backend()
         self._now_ns = 0
         self._nodes: list[tuple[str, Any]] = []
         self._pubs: dict[str, list[_Publisher]] = {}
@@ -286,7 +302,7 @@ class LocalRuntime:
         self._stats: dict[CallbackKey, CallbackStats] = {}
         self._log_counts: dict[tuple[str, str], int] = {}
         self._observers: list[Callable[[Topic, Any, int], None]] = []
-        self._observed: list[tuple[Topic, Any, int]] = []
+        self._observed: list[_Message] = []
         self._wall_s = 0.0
         self._stop = False
         self._closed = False
@@ -392,7 +408,7 @@ class LocalRuntime:
             timer.k += 1
             self._push(timer)
             self._chain_period_s = timer.period_s
-            self._call(timer.key, timer.period_s, timer.callback)
+            self._call(timer, timer.period_s, timer.callback)
             self._drain()
             if progress is not None:
                 now = clock()
@@ -476,15 +492,15 @@ class LocalRuntime:
         heapq.heapify(self._heap)
         self._queue = deque(e for e in self._queue if e[0].node_index != index)
 
-    def _call(self, key: CallbackKey, period_s: float | None,
+    def _call(self, owner: _Timer | _Subscription, period_s: float | None,
               fn: Callable[..., None], *args: Any) -> None:
         clock = self._clock
         t0 = clock()
         fn(*args)
         dt = clock() - t0
-        stats = self._stats.get(key)
-        if stats is None:
-            stats = self._stats[key] = CallbackStats()
+        stats = owner.stats
+        if stats is None:  # first call: the statistics of its key (timers may share one)
+            stats = owner.stats = self._stats.setdefault(owner.key, CallbackStats())
         stats.count += 1
         stats.total_s += dt
         if dt > stats.max_s:
@@ -496,18 +512,20 @@ class LocalRuntime:
 
     def _notify(self) -> None:
         observed, self._observed = self._observed, []
-        for topic, msg, ns in observed:
+        for message in observed:
+            msg = message.msg(self)
             for observer in self._observers:
-                observer(topic, msg, ns)
+                observer(message.topic, msg, message.stamp_ns)
 
     def _drain(self) -> None:
         queue = self._queue
+        call = self._call
         while queue and not self._stop:
             sub, message, period_s = queue.popleft()
             previous = self._chain_period_s
             self._chain_period_s = period_s
             if sub.raw:
-                self._call(sub.key, period_s, sub.callback, message.cdr(self), message.stamp_ns)
+                call(sub, period_s, sub.callback, message.cdr(self), message.stamp_ns)
             else:
-                self._call(sub.key, period_s, sub.callback, message.record(self))
+                call(sub, period_s, sub.callback, message.record(self))
             self._chain_period_s = previous
