@@ -77,7 +77,7 @@ def test_launch_declares_its_arguments_and_the_ros_entry_point() -> None:
     arguments = _literal('ARGUMENTS')
     assert set(arguments) == {'mocap_file', 'output_dir', 'mode', 'phases'}
     assert arguments['mocap_file'][0] == ''
-    assert arguments['phases'][0] == 'seed'
+    assert arguments['phases'][0] == ''          # empty: the YAML's phase mode (seed)
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     declared = [c.args[0].value for c in calls if getattr(c.func, 'id', '') ==
                 'DeclareLaunchArgument' and c.args and isinstance(c.args[0], ast.Constant)]
@@ -154,3 +154,20 @@ def test_the_yaml_drives_the_local_runtime_too() -> None:
     classes = tuple(_need_all_classes().values())
     params = load_parameters(CONFIG, classes)
     assert set(params) == {cls.NAME for cls in classes}
+
+
+def test_phases_argument_switches_playback_mpc_and_plant_together() -> None:
+    from gait_contract.schedule import PHASES
+
+    classes = _need_all_classes()
+    _, param, nodes, text = _literal('ARGUMENTS')['phases']
+    assert param == 'phases' and nodes == ('mocap_playback', 'mpc', 'plant')
+    assert all(value in text for value in PHASES)
+    tree = yaml.safe_load(CONFIG.read_text(encoding='utf-8'))
+    for cls in classes.values():
+        declared = 'phases' in cls.PARAMETERS
+        assert declared == (cls.NAME in nodes), cls.NAME
+        if declared:   # the YAML's value is the seed mode, and every value is a launch string
+            assert flatten(tree[cls.NAME]['ros__parameters'])['phases'] == PHASES[0]
+            for value in PHASES:
+                check_parameter(f'{cls.NAME}.phases', cls.PARAMETERS['phases'], value)

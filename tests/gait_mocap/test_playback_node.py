@@ -177,3 +177,40 @@ def test_bad_file_is_a_clear_error(tmp_path: Path) -> None:
     assert len(PlaybackNode(FakeContext(mocap_file=str(walk), steps=0)).plans) >= 4  # 0 = all
     with pytest.raises(GaitInputError, match='consecutive steps'):
         PlaybackNode(FakeContext(mocap_file=str(walk), steps=50))
+
+
+def test_double_support_plans_are_the_landing_consistent_ones() -> None:
+    """phases=double-support: the same steps and postures, boundary rates after the landing."""
+    from gait_contract.errors import ConfigError
+    from gait_model.double_support import build_double_support
+    from gait_model.dynamics import relabel
+    from gait_mpc.double_support import DoubleSupportSettings, landing_plans
+
+    seed = PlaybackNode(FakeContext(steps=2))
+    ctx = FakeContext(steps=2, phases='double-support')
+    node = PlaybackNode(ctx)
+    published = [StepPlan.from_array(r.data) for _, r in ctx.published[STEP_PLAN.name]]
+    for a, b in zip(published, node.plans, strict=True):
+        np.testing.assert_array_equal(a.to_array(), b.to_array())
+    # the oracle: the MPC's own foot and landing map, built independently of the node
+    config = ModelConfig()
+    model = config.build()
+    ds = build_double_support(model, DoubleSupportSettings().foot(config.parameters().height_m))
+    sch = seed.schedule
+    expect = landing_plans(sch.plans, sch.hip_velocity, sch.fd_stance_rates, ds, 'braced')
+    for got, want, pinned in zip(node.plans, expect, seed.plans, strict=True):
+        np.testing.assert_allclose(got.to_array(), want.to_array(), atol=1e-12)
+        np.testing.assert_array_equal(got.z0, pinned.z0)        # postures and times unchanged
+        np.testing.assert_array_equal(got.zT, pinned.zT)
+        assert (got.t_start_s, got.t_toe_off_s) == (pinned.t_start_s, pinned.t_toe_off_s)
+        assert got.t_toe_off_s > got.t_start_s                   # a double support to run
+        assert np.abs(np.asarray(got.dz0) - pinned.dz0).max() > 1e-3   # new rates
+        # consistent with both contacts: trailing ankle on its toe circle, no rate along it
+        z, dz = np.asarray(got.z0), np.asarray(got.dz0)
+        np.testing.assert_allclose(ds.project_velocity(z, dz, ds.toe_point(z)), dz, atol=1e-9)
+    # the end of a step is the start of the next (in that step's labels)
+    np.testing.assert_allclose(node.plans[0].dzT, relabel(node.plans[1].dz0), atol=1e-9)
+    with pytest.raises(ConfigError, match='phases'):
+        PlaybackNode(FakeContext(phases='double'))
+    with pytest.raises(ConfigError, match=r'double_support\.landing'):
+        PlaybackNode(FakeContext(phases='double-support', **{'double_support.landing': 'x'}))

@@ -6,7 +6,7 @@ import mpc_cases as cases
 import numpy as np
 import pytest
 
-from gait_contract.joints import SEGMENTS, TORQUES, segments_from_coordinates
+from gait_contract.joints import SEGMENTS, TORQUES, segments_from_coordinates, torques_from_inputs
 from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND
 from gait_contract.records import DiagnosticRecord, JointStateRecord, MultiArrayRecord
 from gait_contract.topics import (
@@ -113,3 +113,75 @@ def test_plant_and_mpc_nodes_close_the_loop_on_one_bus():
     assert [s.stamp_s for s in states] == pytest.approx([k * 0.01 for k in range(21)])
     err = states[-1].position - segments_from_coordinates(plan.zT, plan.stance)
     assert np.degrees(np.abs(err)).max() < 1.0
+
+
+def _default_gait(steps=2):
+    """The default gait's schedule and its landing-consistent plans (the playback's)."""
+    from gait_mocap.playback import double_support_plans, load_schedule
+    from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
+
+    p = cases.CONFIG.parameters()
+    _, _, sch = load_schedule(None, steps=steps, thigh_length_m=p.La, shin_length_m=p.Lb)
+    return sch, double_support_plans(sch, cases.model(),
+                                     foot_geometry(FOOT_PARAMETERS.__getitem__, p.height_m))
+
+
+def test_double_support_node_solves_with_the_phase_aware_mpc():
+    from gait_contract.schedule import quantise_plans
+    from gait_mpc.double_support import (
+        DoubleSupportMpc,
+        boundary_reference,
+        captured_boundary_plans,
+        phase_target,
+    )
+    from gait_mpc.settings import MpcSettings
+
+    bus = Bus()
+    n = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'phases': 'double-support'}))
+    assert isinstance(n.mpc, DoubleSupportMpc) and n.settings.solver == 'ipopt'
+    assert (n.mpc.reference is not None) == (n.ds_settings.tracking_weight > 0)
+    sch, plans = _default_gait()
+    for plan in plans:
+        bus.deliver(STEP_PLAN, plan.to_record())
+    first = plans[0]
+    bus.deliver(PLANT_SEGMENT_ANGLES, _state(first, 0.0))
+    (cmd,) = bus.on(MPC_TORQUE_COMMAND.name)
+    (ros,) = bus.on(DIAGNOSTICS.name)
+    assert dict(ros.values)['phases'] == 'double-support' and ros.level in (0, 1)
+    # the oracle: the same controller core, solved directly on the double-support target
+    q0, q1 = quantise_plans(plans, 100.0)
+    # (default reference: the capture's boundary states with its finite-difference rates)
+    reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates))
+    core = DoubleSupportMpc(cases.model(), MpcSettings(knots=6, jit=False),
+                            reference=reference)
+    res = core.solve(0.0, np.concatenate([first.z0, first.dz0]), phase_target(q0, q1))
+    np.testing.assert_allclose(cmd.data, torques_from_inputs(res.w, first.stance), atol=1e-9)
+    trailing_ankle = TORQUES.index(f'{first.stance.other.label}_ankle')
+    assert abs(cmd.data[trailing_ankle]) > 1.0            # the trailing foot pushes off
+    (pred,) = bus.on(MPC_PREDICTION.name)
+    assert pred.as_table().shape == (7, 6)
+
+
+@pytest.mark.parametrize('overrides, needle', [
+    ({'phases': 'double'}, 'phases'),
+    ({'phases': 'double-support', 'mode': 'tracking'}, 'tracking'),
+    ({'phases': 'double-support', 'double_support.reference': 'x'}, 'reference'),
+])
+def test_bad_phase_settings_are_config_errors(overrides, needle):
+    from gait_contract.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=needle):
+        MpcNode(FakeContext(MpcNode, Bus(), {**FAST, **overrides}))
+
+
+def test_double_support_reference_from_the_received_plans():
+    bus = Bus()
+    n = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'phases': 'double-support',
+                                           'double_support.reference': 'landing'}))
+    assert n.mpc.reference is None
+    _, plans = _default_gait()
+    for plan in plans:
+        bus.deliver(STEP_PLAN, plan.to_record())
+    for plan in plans:   # the Hermite joins each received plan's boundary postures
+        ends = n.mpc.reference(np.array([plan.t_start_s, plan.t_end_s]), plan)
+        np.testing.assert_allclose(ends, [plan.z0, plan.zT], atol=1e-12)

@@ -115,3 +115,86 @@ def test_nothing_happens_without_plans():
     bus.t = period
     tick()
     assert bus.on(PLANT_SEGMENT_ANGLES.name) == [] and not node.started
+
+
+# -- phases=double-support ------------------------------------------------------------------
+def _ds_plans():
+    """Two short steps from the default gait's first heel strike (landing-consistent rates):
+    0.05 s each, toe off 0.02 s after each start."""
+    from gait_mocap.playback import double_support_plans, load_schedule
+    from gait_plant.plant_node import foot_geometry
+
+    config = ModelConfig()
+    p = config.parameters()
+    _, _, sch = load_schedule(None, steps=1, thigh_length_m=p.La, shin_length_m=p.Lb)
+    foot = foot_geometry({**PlantNode.PARAMETERS}.__getitem__, p.height_m)
+    (plan,) = double_support_plans(sch, config.build(), foot)
+    first = dataclasses.replace(plan, duration_s=0.05, t_toe_off_s=0.02)
+    second = dataclasses.replace(first, index=1, stance=Stance(1 - int(plan.stance)),
+                                 t_start_s=0.05, t_toe_off_s=0.07)
+    return first, second, foot
+
+
+def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strikes():
+    from gait_contract.joints import inputs_from_torques
+    from gait_contract.records import DiagnosticRecord
+    from gait_contract.topics import DIAGNOSTICS
+    from gait_plant.double_support import DoubleSupportPlant, Phase
+    from gait_plant.plant_node import DS_DIAGNOSTICS
+
+    first, second, foot = _ds_plans()
+    bus = Bus()
+    ctx = FakeContext(PlantNode, bus, {'phases': 'double-support'})
+    node = PlantNode(ctx)
+    assert isinstance(node.plant, DoubleSupportPlant) and DIAGNOSTICS in ctx.publishers
+    for p in (first, second):
+        bus.deliver(STEP_PLAN, p.to_record())
+    (period, tick), = ctx.timers
+    tau = torques_from_inputs(np.array([5.0, -3.0, 2.0, 4.0, -20.0, -15.0]), first.stance)
+    for k in range(1, 12):
+        bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND, tau))
+        bus.t = k * period
+        tick()
+    assert node.finished
+    # the oracle: the core plant driven by hand, the heel strike given the new step's plan
+    ref = DoubleSupportPlant(ModelConfig().build(), foot=foot)
+    ref.reset(first)
+    phases = []
+    for k in range(10):
+        plan = first if k < 5 else second
+        ref.advance(inputs_from_torques(tau, plan.stance), period)   # P2 kept
+        if k == 4:
+            ref.change_stance(second.stance, second)
+        phases.append(ref.phase)
+    np.testing.assert_allclose(node.plant.x, ref.x, atol=1e-12)
+    assert node.plant.stance == second.stance and len(node.plant.log.heel_strikes) == 1
+    # one plant status per integrated interval, with the double-support ground reactions
+    diags = [r for r in bus.on(DIAGNOSTICS.name) if isinstance(r, DiagnosticRecord)]
+    assert len(diags) == 10 and {d.name for d in diags} == {'plant'}
+    values = [dict(d.values) for d in diags]
+    assert all(tuple(v) == DS_DIAGNOSTICS for v in values)
+    assert [v['phase'] for v in values] == phases
+    assert phases[:2] == [Phase.DOUBLE, Phase.SINGLE] and phases[4] == Phase.DOUBLE
+    toe = np.array([float(v['toe_fy_min_n']) for v in values])
+    assert list(np.flatnonzero(np.isfinite(toe))) == [0, 1, 5, 6]  # toe off at 0.02, 0.07 s
+    t_log, toe_log, stance_log = ref.log.arrays()
+    first_interval = t_log <= period + 1e-9
+    assert toe[0] == toe_log[first_interval, 1].min()
+    assert float(values[0]['stance_ry_min_n']) == stance_log[first_interval, 1].min()
+    assert values[-1]['tension_samples'] == str(ref.log.tension_samples)
+
+
+def test_double_support_foot_is_the_mpcs():
+    from gait_contract.errors import ConfigError
+    from gait_mpc.double_support import DoubleSupportSettings
+    from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
+
+    ds_keys = {k: v for k, v in DoubleSupportSettings.PARAMETERS.items() if k.startswith('model.')}
+    assert FOOT_PARAMETERS == ds_keys
+    for values in ({}, {'model.toe_reach_fraction': 0.77}, {'model.foot_length_m': 0.2},
+                   {'model.ankle_height_m': 0.08}):
+        params = {**FOOT_PARAMETERS, **values}
+        settings = DoubleSupportSettings.from_parameters(params.get)
+        assert foot_geometry(params.__getitem__, 1.7) == settings.foot(1.7)
+    with pytest.raises(ConfigError, match='phases'):
+        PlantNode(FakeContext(PlantNode, Bus(), {'phases': 'double'}))

@@ -178,3 +178,140 @@ def test_tracking_mode_follows_the_capture_and_says_so(default_run, tmp_path) ->
     # following the frames on every coordinate gets closer to them than boundary values alone
     assert np.mean(list(tracking.values())) < np.mean(list(predictive.values()))
     assert 'tracking' in out.report.read_text()
+
+
+# -- phases=double-support ------------------------------------------------------------------
+NO_JIT = {'mpc': {'mpc.jit': False}}   # a fresh double-support NLP, no 40 s C compilation
+
+
+@pytest.fixture(scope='module')
+def ds_run(tmp_path_factory):
+    """Two steps of the default gait through the node graph with double support."""
+    out = tmp_path_factory.mktemp('run') / 'double_support'
+    return run_pipeline(RunRequest(out_dir=out, steps=2, phases='double-support',
+                                   overrides=NO_JIT), progress=False)
+
+
+def test_double_support_run_is_labelled_and_reaches_its_end_postures(ds_run) -> None:
+    metrics = json.loads((ds_run.out_dir / 'metrics.json').read_text())
+    assert metrics['mode'] == 'predictive, double-support'
+    assert 'predictive, double-support' in ds_run.report.read_text()
+    meta = yaml.safe_load((ds_run.bag_dir / 'metadata.yaml').read_text())
+    custom = meta['rosbag2_bagfile_information']['custom_data']
+    assert custom['phases'] == 'double-support'
+    config = json.loads(custom['config'])
+    assert {config[n]['phases'] for n in ('mocap_playback', 'mpc', 'plant')} == {
+        'double-support'}
+    assert len(metrics['steps']) == 2 and metrics['mpc']['failures'] == 0
+    for step in metrics['steps']:
+        assert max(abs(v) for v in step['endpoint_error_deg'].values()) < 1.0
+    # a walk, not a fall (the measured figures: docs/double_support.md)
+    assert all(v < 15.0 for v in metrics['rms_deg'].values())
+
+
+def test_double_support_bag_shows_compressive_ground_and_no_penetration(ds_run) -> None:
+    from gait_contract.joints import coordinates_from_segments
+    from gait_contract.records import DiagnosticRecord
+    from gait_contract.schedule import active_plan
+    from gait_model.config import ModelConfig
+    from gait_plant.double_support import Phase
+    from gait_record.bag import read_bag
+
+    statuses = [m.record for m in read_bag(ds_run.bag_dir, topics=['/diagnostics'])
+                if isinstance(m.record, DiagnosticRecord) and m.record.name == 'plant']
+    run = load_run(ds_run.bag_dir)
+    assert len(statuses) == len(run.plant.times_s) - 1          # one per integrated interval
+    values = [dict(s.values) for s in statuses]
+    toe = np.array([float(v['toe_fy_min_n']) for v in values])
+    stance = np.array([float(v['stance_ry_min_n']) for v in values])
+    in_ds = np.isfinite(toe)
+    assert 10 < in_ds.sum() < len(toe) - 10                     # both phases in each step
+    assert {v['phase'] for v in values} == {Phase.DOUBLE, Phase.SINGLE}
+    assert toe[in_ds].min() > 0.0 and stance[in_ds].min() > 0.0  # pushing, never pulling
+    last = values[-1]
+    assert (last['tension_samples'], last['heel_samples'], last['penetration_samples']) == (
+        '0', '0', '0')
+    assert all(s.level == 0 for s in statuses)
+    # independently of the plant's counters, from the model's kinematics of the bag's angles:
+    # in single support the swing ankle is above the ground; in double support the trailing
+    # ankle is above its heel floor (the flat-foot height over the toe's ground line, or its
+    # height at the heel strike if that is lower: the capture's posture in model lengths)
+    from gait_model.double_support import build_double_support
+    from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
+
+    config = ModelConfig()
+    model = config.build()
+    ds = build_double_support(model, foot_geometry(FOOT_PARAMETERS.__getitem__,
+                                                   config.parameters().height_m))
+    phase = [Phase.DOUBLE] + [v['phase'] for v in values]       # the state at t = 0 too
+    floor = {}
+    checked = {Phase.DOUBLE: 0, Phase.SINGLE: 0}
+    for t, theta, ph in zip(run.plant.times_s, run.plant.angles, phase, strict=True):
+        plan = active_plan(run.plans, t, run.rate_hz) or run.plans[-1]
+        z = coordinates_from_segments(theta, plan.stance)
+        height = float(np.asarray(model.f_swing_ankle(z))[1, 0])
+        if plan.index not in floor:                              # the step's heel strike
+            floor[plan.index] = ds.heel_floor(z, ds.toe_point(z))
+        if ph == Phase.DOUBLE:
+            assert height > floor[plan.index] - 0.005, t
+        else:
+            assert height > -0.005, t
+        checked[ph] += 1
+    assert min(checked.values()) > 10
+
+
+def test_node_graph_agrees_with_simulate_phases(ds_run) -> None:
+    """The same plans through the ROS-free loop give the same walk (RMS to 1e-3 degrees)."""
+    from gait_mocap.playback import double_support_plans, load_schedule
+    from gait_model.config import ModelConfig
+    from gait_mpc.double_support import (
+        boundary_reference,
+        captured_boundary_plans,
+        simulate_phases,
+    )
+    from gait_mpc.settings import MpcSettings
+    from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
+
+    config = ModelConfig()
+    p = config.parameters()
+    model = config.build()
+    kin, _, sch = load_schedule(None, steps=2, thigh_length_m=p.La, shin_length_m=p.Lb)
+    plans = double_support_plans(sch, model,
+                                 foot_geometry(FOOT_PARAMETERS.__getitem__, p.height_m))
+    run = load_run(ds_run.bag_dir)
+    for got, want in zip(run.plans, plans, strict=True):            # what the playback sent
+        np.testing.assert_array_equal(got.to_array(), want.to_array())
+    # the MPC node's default reference: the capture's boundary states (finite-difference rates)
+    reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates))
+    loop = simulate_phases(plans, model, MpcSettings(jit=False), reference=reference).loop
+    np.testing.assert_allclose(run.plant.times_s, loop.times_s, atol=1e-9)
+    np.testing.assert_allclose(run.plant.angles, loop.angles, atol=1e-5)
+    assert loop.failures == 0
+    t_file = np.asarray(kin.times_s) - sch.t0_s
+    ref = np.stack([np.interp(loop.times_s, t_file, kin.angles[:, j]) for j in range(5)], axis=1)
+    rms_loop = np.degrees(np.sqrt(np.mean((loop.angles - ref) ** 2, axis=0)))
+    rms_graph = [ds_run.metrics['rms_deg'][s] for s in SEGMENTS]
+    np.testing.assert_allclose(rms_graph, rms_loop, atol=1e-3)
+
+
+def test_bad_phases_is_one_line_and_exit_2(tmp_path) -> None:
+    proc = subprocess.run([str(GAIT_SIM), 'run', '--out', str(tmp_path / 'o'), '--phases',
+                           'double'], capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2
+    assert proc.stderr.strip().splitlines() == [
+        "gait-sim: error: --phases 'double': expected one of seed, double-support"]
+    assert not (tmp_path / 'o').exists()
+
+
+@pytest.mark.parametrize('req, needle', [
+    ({'phases': 'double-support', 'mode': 'tracking'}, 'predictive mode only'),
+    ({'overrides': {'plant': {'phases': 'double-support'}}}, 'disagree'),
+    ({'overrides': {n: {'phases': 'double'} for n in ('mocap_playback', 'mpc', 'plant')}},
+     "phases='double'"),
+])
+def test_inconsistent_phase_settings_are_refused_before_running(tmp_path, req, needle) -> None:
+    from gait_contract.errors import GaitInputError
+
+    with pytest.raises(GaitInputError, match=needle):
+        run_pipeline(RunRequest(out_dir=tmp_path / 'o', steps=1, **req), progress=False)
+    assert not (tmp_path / 'o' / 'bag').exists()

@@ -12,6 +12,9 @@ mocap_playback:
     rate_hz: 0.0
     unit: ''
     publish_markers: true
+    phases: seed
+    double_support:
+      landing: braced
     subject:
       mass_kg: 70.0
       height_m: 1.78
@@ -19,6 +22,9 @@ mocap_playback:
       parameter_set: de_leva
       thigh_length_m: 0.0
       shin_length_m: 0.0
+      foot_length_m: 0.0
+      toe_reach_fraction: 0.5
+      ankle_height_m: 0.0
 reference:
   ros__parameters:
     subject:
@@ -38,10 +44,15 @@ mpc:
       parameter_set: de_leva
       thigh_length_m: 0.0
       shin_length_m: 0.0
+      foot_length_m: 0.0
+      toe_reach_fraction: 0.5
+      ankle_height_m: 0.0
     mpc:
       rate_hz: 100.0
-      solver: fatrop
+      solver: rti
       knots: 12
+      rti:
+        max_steps: 2
       max_iter: 100
       tol: 0.0001
       deadline_s: 0.0
@@ -78,11 +89,23 @@ mpc:
         end_fraction: 0.85
         toe_off_hold: true
         tolerance_m: 0.005
+      double_support:
+        friction: 0.8
+        heel_tolerance_m: 0.005
+        stance_unilateral: true
+        target: next_step
+        regularisation: 0.0001
+        tracking_weight: 10000.0
+        tracking_coordinates: psi,alpha1
+        swing_tracking_weight: 0.0
     mode: predictive
     mocap_file: ''
     steps: 2
     first_step: 0
     unit: ''
+    phases: seed
+    double_support:
+      reference: fd
 plant:
   ros__parameters:
     subject:
@@ -92,12 +115,16 @@ plant:
       parameter_set: de_leva
       thigh_length_m: 0.0
       shin_length_m: 0.0
+      foot_length_m: 0.0
+      toe_reach_fraction: 0.5
+      ankle_height_m: 0.0
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0
       impact: relabel
       integrator: rk4
       ground_tolerance_m: 0.005
+    phases: seed
 recorder:
   ros__parameters:
     output_dir: bag

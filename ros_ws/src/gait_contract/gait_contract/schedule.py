@@ -5,6 +5,9 @@ The plant and the MPC run on one control clock of ``rate_hz`` (ticks ``k``, stam
 snap them to the nearest tick with the same rule and therefore agree on the active step:
 step ``i`` owns the ticks ``round(t_start * rate) <= k < round(t_end * rate)``. At the last
 step's end tick no step is active (the walk is over). A step always keeps at least one tick.
+
+``PHASES`` names the phase modes of a run (the ``phases`` parameter of the playback, MPC and
+plant nodes, ``gait-sim run --phases``, the launch argument ``phases:=``).
 """
 
 from __future__ import annotations
@@ -13,16 +16,36 @@ import dataclasses
 import math
 from collections.abc import Iterable, Sequence
 
+from gait_contract.errors import ConfigError
 from gait_contract.records import StepPlan
 
 __all__ = [
+    'DOUBLE_SUPPORT',
+    'PHASES',
+    'SEED_PHASES',
     'active_plan',
+    'check_phases',
     'end_tick',
     'quantise_plan',
     'quantise_plans',
     'step_ticks',
     'tick',
 ]
+
+SEED_PHASES = 'seed'
+"""The seed's phases: two single-support phases per stride, the stance ankle pinned."""
+DOUBLE_SUPPORT = 'double-support'
+"""Each step is double support (both feet loaded) from its heel strike to ``t_toe_off``,
+then single support (issue 7; ``docs/double_support.md``)."""
+PHASES: tuple[str, ...] = (SEED_PHASES, DOUBLE_SUPPORT)
+"""Values of the ``phases`` parameter; the first is the default."""
+
+
+def check_phases(value: object, key: str = 'phases') -> str:
+    """``value`` if it is one of ``PHASES``, else ``ConfigError`` naming ``key``."""
+    if not isinstance(value, str) or value not in PHASES:
+        raise ConfigError(key, value, 'one of ' + ', '.join(PHASES))
+    return value
 
 
 def tick(t_s: float, rate_hz: float) -> int:

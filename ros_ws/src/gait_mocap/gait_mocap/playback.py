@@ -15,19 +15,21 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
 from gait_contract.errors import GaitInputError
 from gait_contract.joints import SEGMENTS
-from gait_contract.records import JointStateRecord, MarkerArrayRecord, MultiArrayRecord
+from gait_contract.records import JointStateRecord, MarkerArrayRecord, MultiArrayRecord, StepPlan
 from gait_mocap.events import GaitEvents, detect_gait_events
 from gait_mocap.markers import stick_figure
 from gait_mocap.segments import SagittalKinematics, sagittal_kinematics
 from gait_mocap.steps import StepSchedule, plan_steps
 
-__all__ = ['Playback', 'load_kinematics', 'load_schedule', 'subject_parameters']
+__all__ = ['Playback', 'double_support_plans', 'load_kinematics', 'load_schedule',
+           'subject_parameters']
 
 _TIME_EPS_S = 1e-9
 
@@ -103,6 +105,23 @@ def load_schedule(
     schedule = plan_steps(kin, events, thigh_length_m=thigh_length_m,
                           shin_length_m=shin_length_m, n_steps=n_steps, first_step=first_step)
     return kin, events, schedule
+
+
+def double_support_plans(schedule: StepSchedule, model: Any, foot: Any,
+                         landing: str = 'braced') -> tuple[StepPlan, ...]:
+    """The schedule's plans with boundary rates consistent with double support.
+
+    ``gait_mpc.double_support.landing_plans`` of ``schedule.plans`` with the capture's hip
+    velocity and finite-difference stance rates at the heel strikes (boundary values only),
+    for the closed-chain model of ``model`` (a ``gait_model.BipedModel``) with ``foot`` (a
+    ``gait_model.double_support.FootGeometry``). ``landing``: ``'braced'`` (default),
+    ``'impact'`` or ``'fd'``.
+    """
+    from gait_model.double_support import build_double_support
+    from gait_mpc.double_support import landing_plans
+
+    return landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
+                         build_double_support(model, foot), landing)
 
 
 @dataclass(frozen=True)

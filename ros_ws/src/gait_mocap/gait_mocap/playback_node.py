@@ -9,6 +9,15 @@ rad/s, names ``SEGMENTS``) and, if ``publish_markers``, a ``/mocap/markers`` sti
 The run clock is the runtime clock minus its value at construction; run time 0 is the first
 step's heel strike (mocap time ``schedule.t0_s``). After the window it publishes nothing.
 
+With ``phases='double-support'`` the published plans are the schedule's plans with boundary
+rates consistent with both contacts of double support
+(``gait_mpc.double_support.landing_plans``, mode ``double_support.landing``, default
+``'braced'``): the captured heel strikes mapped through a rigid landing impact, using only
+boundary values (the capture's hip velocity and finite-difference rates at the heel
+strikes). The trailing foot is the one the plant and the MPC use
+(``gait_plant.plant_node.FOOT_PARAMETERS``). With ``'seed'`` (default) they are the
+schedule's pinned-foot plans.
+
 A bad file or setting raises ``GaitInputError`` from the constructor (it is configuration,
 not a message: ``gait-sim run`` turns it into one line and exit code 2).
 """
@@ -17,14 +26,19 @@ from __future__ import annotations
 
 from typing import Any, ClassVar
 
-from gait_contract.errors import GaitInputError
+from gait_contract.errors import ConfigError, GaitInputError
 from gait_contract.node_api import NodeContext
 from gait_contract.records import StepPlan
+from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
 from gait_contract.topics import MOCAP_MARKERS, MOCAP_SEGMENT_ANGLES, STEP_PLAN
-from gait_mocap.playback import Playback, load_schedule
+from gait_mocap.playback import Playback, double_support_plans, load_schedule
 from gait_model.config import ModelConfig
+from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
 
-__all__ = ['PlaybackNode']
+__all__ = ['LANDING_MODES', 'PlaybackNode']
+
+LANDING_MODES: tuple[str, ...] = ('braced', 'impact', 'fd')
+"""Values of ``double_support.landing`` (``gait_mpc.double_support.LANDINGS``)."""
 
 
 class PlaybackNode:
@@ -32,8 +46,10 @@ class PlaybackNode:
 
     Parameters (``PARAMETERS``): ``mocap_file`` (``''`` = default gait), ``steps`` (number of
     steps, 0 = all), ``first_step``, ``rate_hz`` (0.0 = capture rate), ``unit`` (``''`` =
-    detect), ``publish_markers``, plus ``ModelConfig.PARAMETERS`` (subject and model, for the
-    segment lengths the boundary velocities are made consistent with).
+    detect), ``publish_markers``, ``phases`` (``'seed'`` or ``'double-support'``),
+    ``double_support.landing`` (one of ``LANDING_MODES``), plus ``ModelConfig.PARAMETERS``
+    (subject and model, for the segment lengths the boundary velocities are made consistent
+    with) and the foot ``FOOT_PARAMETERS`` (double support only).
 
     Attributes:
         plans: the published step plans (run clock).
@@ -49,12 +65,20 @@ class PlaybackNode:
         'rate_hz': 0.0,
         'unit': '',
         'publish_markers': True,
+        'phases': PHASES[0],
+        'double_support.landing': LANDING_MODES[0],
         **ModelConfig.PARAMETERS,
+        **FOOT_PARAMETERS,
     }
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
-        params = ModelConfig.from_parameters(ctx.parameter).parameters()
+        self.phases = check_phases(ctx.parameter('phases'))
+        landing = str(ctx.parameter('double_support.landing'))
+        if landing not in LANDING_MODES:
+            raise ConfigError('double_support.landing', landing, ' or '.join(LANDING_MODES))
+        config = ModelConfig.from_parameters(ctx.parameter)
+        params = config.parameters()
         self.kinematics, self.events, self.schedule = load_schedule(
             str(ctx.parameter('mocap_file')),
             steps=int(ctx.parameter('steps')),
@@ -65,6 +89,10 @@ class PlaybackNode:
         )
         self.playback = Playback(self.kinematics, self.schedule, float(ctx.parameter('rate_hz')))
         self.plans: tuple[StepPlan, ...] = self.schedule.plans
+        if self.phases == DOUBLE_SUPPORT:
+            self.plans = double_support_plans(
+                self.schedule, config.build(), foot_geometry(ctx.parameter, params.height_m),
+                landing)
         if len(self.plans) > STEP_PLAN.qos.depth:
             raise GaitInputError(
                 f'steps={len(self.plans)}: at most {STEP_PLAN.qos.depth} steps per run (the '
@@ -73,12 +101,13 @@ class PlaybackNode:
         self._angles_pub = ctx.create_publisher(MOCAP_SEGMENT_ANGLES)
         self._markers_pub = ctx.create_publisher(MOCAP_MARKERS) if self._markers else None
         plan_pub = ctx.create_publisher(STEP_PLAN)
-        for record in self.playback.step_plan_records():
-            plan_pub.publish(record)
+        for plan in self.plans:
+            plan_pub.publish(plan.to_record())
         self._next = 0
         self._closed = False
         ctx.log('info', f'mocap playback: {self.kinematics.source}, {len(self.plans)} steps, '
-                        f'{self.playback.n_samples} samples at {1.0 / self.playback.period_s:g} Hz')
+                        f'{self.playback.n_samples} samples at {1.0 / self.playback.period_s:g} Hz'
+                        f', phases={self.phases}')
         ctx.create_timer(self.playback.period_s, self._tick)
 
     def _tick(self) -> None:

@@ -17,6 +17,19 @@ A second state with the same stamp gets the last command again without a new sol
 the last step's end nothing is published. ``mode='tracking'`` additionally tracks the capture
 frames of ``mocap_file`` (clearly not predictive); ``mode='predictive'`` (default) uses only
 the plans' boundary values, durations and the subject's anthropometrics.
+
+``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) solves with
+``EndpointMpc`` (single support, stance ankle pinned); ``'double-support'`` with
+``gait_mpc.double_support.DoubleSupportMpc`` (double support until the plan's
+``t_toe_off_s``, then single support; IPOPT; its ``mpc.double_support.*`` and foot
+parameters), aiming at ``phase_target`` end rates, exactly as ``simulate_phases`` does. The
+torque command then carries the trailing ankle torque in double support. Double support has
+no tracking mode (``ConfigError``) and no presolve. Its optional reference (tracked with
+``mpc.double_support.tracking_weight`` on ``tracking_coordinates``) is
+``gait_mpc.double_support.boundary_reference`` of ``double_support.reference``: ``'fd'``
+(default) the capture's boundary states with its finite-difference rates at the heel strikes
+(``captured_boundary_plans`` of ``mocap_file``'s schedule: boundary values only, predictive),
+``'landing'`` the received plans, ``'none'`` no reference.
 """
 
 from __future__ import annotations
@@ -26,6 +39,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gait_contract.errors import ConfigError
 from gait_contract.joints import (
     SEGMENTS,
     coordinates_from_segments,
@@ -35,7 +49,14 @@ from gait_contract.joints import (
 from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND, SolveStatus
 from gait_contract.node_api import NodeContext
 from gait_contract.records import DiagnosticRecord, MultiArrayRecord, StepPlan
-from gait_contract.schedule import active_plan, quantise_plans, tick
+from gait_contract.schedule import (
+    DOUBLE_SUPPORT,
+    PHASES,
+    active_plan,
+    check_phases,
+    quantise_plans,
+    tick,
+)
 from gait_contract.topics import (
     DIAGNOSTICS,
     MPC_PREDICTION,
@@ -45,11 +66,21 @@ from gait_contract.topics import (
 )
 from gait_contract.topics import MPC_DIAGNOSTICS as MPC_DIAGNOSTICS_TOPIC
 from gait_model.config import ModelConfig
+from gait_mpc.double_support import (
+    DoubleSupportMpc,
+    DoubleSupportSettings,
+    boundary_reference,
+    captured_boundary_plans,
+    phase_target,
+)
 from gait_mpc.endpoint_mpc import EndpointMpc, ReferenceFn, SolveResult
 from gait_mpc.settings import MpcSettings
 from gait_mpc.targets import nominal_start_state, terminal_target
 
-__all__ = ['MpcNode', 'mocap_reference']
+__all__ = ['DS_REFERENCES', 'MpcNode', 'captured_reference', 'mocap_reference']
+
+DS_REFERENCES: tuple[str, ...] = ('fd', 'landing', 'none')
+"""Values of ``double_support.reference`` (the double-support MPC's boundary reference)."""
 
 _LEVEL = {SolveStatus.SUCCESS: 0, SolveStatus.ACCEPTABLE: 1, SolveStatus.LATE: 1,
           SolveStatus.FAILED: 2}
@@ -82,11 +113,30 @@ def mocap_reference(mocap_file: str, *, steps: int, first_step: int, thigh_lengt
     return ref
 
 
+def captured_reference(mocap_file: str, *, steps: int, first_step: int, thigh_length_m: float,
+                       shin_length_m: float, unit: str = '') -> ReferenceFn:
+    """PREDICTIVE: the boundary reference of the capture's own heel-strike states.
+
+    ``boundary_reference(captured_boundary_plans(plans, fd_stance_rates))`` of the schedule
+    ``gait_mocap.playback.load_schedule`` gives for ``mocap_file`` (the playback's steps and
+    indices): per step, the cubic Hermite between its start and end states with the captured
+    finite-difference rates. Only boundary values are used.
+    """
+    from gait_mocap.playback import load_schedule
+
+    _, _, schedule = load_schedule(mocap_file, steps=steps or None, first_step=first_step,
+                                   thigh_length_m=thigh_length_m, shin_length_m=shin_length_m,
+                                   unit=unit or None)
+    return boundary_reference(captured_boundary_plans(schedule.plans, schedule.fd_stance_rates))
+
+
 class MpcNode:
     """ROS-free MPC node (``gait_contract.node_api``).
 
     Attributes:
-        mpc: the controller core (its ``solves``, ``failures``, ``deadline_misses`` count).
+        phases: the phase mode (``'seed'`` or ``'double-support'``).
+        mpc: the controller core, ``EndpointMpc`` or ``DoubleSupportMpc`` (its ``solves``,
+            ``failures``, ``deadline_misses`` count).
         results: the last solve result.
         bad_messages: malformed inputs ignored.
     """
@@ -94,24 +144,51 @@ class MpcNode:
     NAME: ClassVar[str] = 'mpc'
     PARAMETERS: ClassVar[Mapping[str, Any]] = {
         **ModelConfig.PARAMETERS, **MpcSettings.PARAMETERS,
-        'mocap_file': '', 'steps': 2, 'first_step': 0, 'unit': '',
+        'mocap_file': '', 'steps': 2, 'first_step': 0, 'unit': '', 'phases': PHASES[0],
+        'double_support.reference': DS_REFERENCES[0], **DoubleSupportSettings.PARAMETERS,
     }
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
+        self.phases = check_phases(ctx.parameter('phases'))
         self.settings = MpcSettings.from_parameters(ctx.parameter)
         config = ModelConfig.from_parameters(ctx.parameter)
         model = config.build()
-        reference = None
-        if self.settings.mode == 'tracking':
-            params = config.parameters()
-            reference = mocap_reference(
-                str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
-                first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
-                shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
-            ctx.log('info', 'mode=tracking: the MPC tracks the captured frames on every '
-                            'coordinate (not predictive)')
-        self.mpc = EndpointMpc(model, self.settings, reference=reference)
+        self.mpc: EndpointMpc | DoubleSupportMpc
+        self.ds_settings: DoubleSupportSettings | None = None
+        self.ds_reference = 'none'
+        if self.phases == DOUBLE_SUPPORT:
+            if self.settings.mode == 'tracking':
+                raise ConfigError('mode', 'tracking', 'predictive with phases=double-support '
+                                  '(the double-support MPC has no tracking mode)')
+            self.ds_settings = DoubleSupportSettings.from_parameters(ctx.parameter)
+            self.ds_reference = str(ctx.parameter('double_support.reference'))
+            if self.ds_reference not in DS_REFERENCES:
+                raise ConfigError('double_support.reference', self.ds_reference,
+                                  ' or '.join(DS_REFERENCES))
+            ds_ref = None
+            if self.ds_reference == 'fd' and self.ds_settings.tracking_weight > 0:
+                params = config.parameters()
+                ds_ref = captured_reference(
+                    str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
+                    first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
+                    shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
+            self.mpc = DoubleSupportMpc(model, self.settings, self.ds_settings,
+                                        reference=ds_ref)
+            self.settings = self.mpc.settings   # the solver it really uses (ipopt for fatrop)
+            ctx.log('info', f'phases={DOUBLE_SUPPORT}: double support until toe off, then '
+                            f'single support ({self.settings.solver})')
+        else:
+            reference = None
+            if self.settings.mode == 'tracking':
+                params = config.parameters()
+                reference = mocap_reference(
+                    str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
+                    first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
+                    shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
+                ctx.log('info', 'mode=tracking: the MPC tracks the captured frames on every '
+                                'coordinate (not predictive)')
+            self.mpc = EndpointMpc(model, self.settings, reference=reference)
         self.rate_hz = self.settings.rate_hz
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
@@ -141,14 +218,20 @@ class MpcNode:
             return
         self._plans[plan.index] = plan
         self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
+        if isinstance(self.mpc, DoubleSupportMpc) and self.ds_reference == 'landing':
+            self.mpc.reference = boundary_reference(tuple(self._plans.values()))
 
     def _target(self, plan: StepPlan) -> StepPlan:
         later = [p for p in self._qplans if p.t_start_s > plan.t_start_s]
         nxt = min(later, key=lambda p: p.t_start_s) if later else None
+        if self.ds_settings is not None:
+            return phase_target(plan, nxt, self.ds_settings.target)
         return terminal_target(plan, nxt, self.settings.landing, self.mpc.model)
 
     def _prepare_all(self) -> None:
         """Warm starts of every known step (``EndpointMpc.prepare``), once, off the clock."""
+        if not isinstance(self.mpc, EndpointMpc):
+            return
         previous = None
         for plan in self._qplans:
             target = self._target(plan)
@@ -190,7 +273,8 @@ class MpcNode:
         theta, omega = state
         x = np.concatenate([coordinates_from_segments(theta, plan.stance),
                             coordinates_from_segments(omega, plan.stance)])
-        if self.settings.presolve and any(p.index not in self._prepared for p in self._qplans):
+        if (self.settings.presolve and isinstance(self.mpc, EndpointMpc)
+                and any(p.index not in self._prepared for p in self._qplans)):
             self._prepare_all()
         target = self._target(plan)
         result = self.mpc.solve(t, x, target)
@@ -211,7 +295,8 @@ class MpcNode:
             stamp_s=t, name='mpc', level=_LEVEL.get(result.status, 2),
             message=f'{_STATUS_TEXT.get(result.status, "unknown")} '
                     f'({result.solver_status or "no solve"})',
-            hardware_id='gait_mpc', values=values + (('solver', self.settings.solver),)))
+            hardware_id='gait_mpc', values=values + (('solver', self.settings.solver),
+                                                     ('phases', self.phases))))
 
     def close(self) -> None:
         """Nothing to release (idempotent)."""

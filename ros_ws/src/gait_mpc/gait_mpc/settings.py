@@ -37,11 +37,12 @@ from gait_mpc._params import flatten, parameters_of, values_from
 
 __all__ = ['MODES', 'MpcSettings', 'SOLVERS', 'WARM_STARTS']
 
-SOLVERS: tuple[str, ...] = ('fatrop', 'ipopt', 'sqp_rti', 'rti')
-"""``fatrop``: structure-exploiting interior point (Riccati recursion over the stages;
-default). ``ipopt``: general interior point with MUMPS. ``rti``: real-time iteration, one
-Gauss-Newton SQP step per control step on the condensed problem (``gait_mpc.rti``), FATROP
-for the presolve, the first solve of each step and as the fallback. ``sqp_rti``: one SQP
+SOLVERS: tuple[str, ...] = ('rti', 'fatrop', 'ipopt', 'sqp_rti')
+"""``rti`` (default): real-time iteration, one Gauss-Newton SQP step per control step on the
+condensed problem (``gait_mpc.rti``), FATROP for the presolve, the first solve of each step
+and as the fallback. ``fatrop``: structure-exploiting interior point (Riccati recursion over
+the stages), solved to ``tol`` at every control step. ``ipopt``: general interior point with
+MUMPS. ``sqp_rti``: one SQP
 iteration per control step (CasADi ``sqpmethod`` + ``qrqp``); kept for experiments,
 measured slower and less reliable on this problem (docs/tuning.md)."""
 
@@ -65,9 +66,10 @@ class MpcSettings:
     """Control rate (Hz), default 100. One solve per plant state."""
     mode: str = field(default='predictive', metadata=_key('mode'))
     """``'predictive'`` (default) or ``'tracking'``, see ``MODES``."""
-    solver: str = field(default='fatrop', metadata=_key('mpc.solver'))
-    """NLP solver, one of ``SOLVERS``; default ``'fatrop'`` (same optimum as IPOPT here at
-    about half the time per iteration, see docs/tuning.md)."""
+    solver: str = field(default='rti', metadata=_key('mpc.solver'))
+    """NLP solver, one of ``SOLVERS``; default ``'rti'``: on the six CMU trials its RMS is
+    within 0.15 degree of FATROP's (solved to ``tol`` every step) on every angle, at a third
+    of the CPU time per control step (docs/tuning.md, "Speed")."""
     knots: int = field(default=12, metadata=_key('mpc.knots'))
     """Intervals of the shrinking horizon (>= 1), default 12. The first interval is one
     control period; the others share the rest of the step evenly (time-scaled grid), so

@@ -11,10 +11,23 @@ x, model y -> world z, right leg at y = -0.1 m, left at +0.1 m). At a step bound
 from ``gait_contract.schedule``, the rule the MPC uses too) the stance leg swaps. After the
 last step's end state the node stops publishing. A malformed message is logged once and
 counted; the node never raises on bad input.
+
+``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) integrates ``Plant``
+(single support, the swing-ankle torque zeroed); ``'double-support'`` integrates
+``gait_plant.double_support.DoubleSupportPlant``: every step is double support (trailing foot
+on its toe, both legs loaded) until the plan's ``t_toe_off_s``, then single support, and the
+stance change is its heel strike into the next double support, exactly as
+``gait_mpc.double_support.simulate_phases`` runs it. In that mode the node also publishes, with
+every state after an integrated interval, a ``/diagnostics`` status named ``plant`` (additive:
+the contract's topics keep their layouts) whose values are ``DS_DIAGNOSTICS``: the phase, the
+smallest vertical ground reactions at the trailing toe and the stance ankle over the interval
+(N, positive = compressive; ``nan`` outside double support), and the running counts of toe
+tension, heel and swing-ankle penetration samples. Level 1 (WARN) once any count is non-zero.
 """
 
 from __future__ import annotations
 
+import math
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -24,17 +37,60 @@ from gait_contract.joints import SEGMENTS, TORQUES, inputs_from_torques
 from gait_contract.layouts import TORQUE_COMMAND
 from gait_contract.node_api import NodeContext
 from gait_contract.records import (
+    DiagnosticRecord,
     JointStateRecord,
     LineStrip,
     MarkerArrayRecord,
     StepPlan,
 )
-from gait_contract.schedule import active_plan, quantise_plans, tick
-from gait_contract.topics import MPC_TORQUE_COMMAND, PLANT_MARKERS, PLANT_SEGMENT_ANGLES, STEP_PLAN
+from gait_contract.schedule import (
+    DOUBLE_SUPPORT,
+    PHASES,
+    active_plan,
+    check_phases,
+    quantise_plans,
+    tick,
+)
+from gait_contract.topics import (
+    DIAGNOSTICS,
+    MPC_TORQUE_COMMAND,
+    PLANT_MARKERS,
+    PLANT_SEGMENT_ANGLES,
+    STEP_PLAN,
+)
 from gait_model.config import ModelConfig
+from gait_model.double_support import FootGeometry
+from gait_plant.double_support import DoubleSupportPlant
 from gait_plant.plant import Plant, PlantSettings
 
-__all__ = ['LEG_OFFSET_M', 'PlantNode', 'stick_figure']
+__all__ = ['DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M', 'PlantNode', 'foot_geometry',
+           'stick_figure']
+
+FOOT_PARAMETERS: dict[str, Any] = {
+    'model.foot_length_m': 0.0, 'model.toe_reach_fraction': 0.5, 'model.ankle_height_m': 0.0,
+}
+"""The trailing foot of double support (the keys and defaults of
+``gait_mpc.double_support.DoubleSupportSettings``; 0 = from the subject's height)."""
+
+DS_DIAGNOSTICS: tuple[str, ...] = (
+    'phase', 'toe_fy_min_n', 'stance_ry_min_n', 'tension_samples', 'heel_samples',
+    'penetration_samples', 'max_constraint_m')
+"""Value names of the plant's ``/diagnostics`` status in double-support mode: ``phase``
+(``double_support`` / ``single_support`` at the published state), the smallest toe and
+stance-ankle vertical ground reaction over the last interval (N; ``nan`` without a
+double-support sample), the running counts of internal steps with the toe pulling, the heel
+or the swing ankle below the ground, and the largest closed-chain residual (m)."""
+
+
+def foot_geometry(get: Any, height_m: float) -> FootGeometry:
+    """The trailing foot from the ``FOOT_PARAMETERS`` read with ``get(name)`` (m).
+
+    The rule of ``DoubleSupportSettings.foot``: a length or height of 0 is taken from
+    ``FootGeometry.from_height(height_m, toe_reach_fraction)``.
+    """
+    default = FootGeometry.from_height(height_m, float(get('model.toe_reach_fraction')))
+    return FootGeometry(float(get('model.foot_length_m')) or default.length_m,
+                        float(get('model.ankle_height_m')) or default.ankle_height_m)
 
 LEG_OFFSET_M = 0.1
 """Lateral offset of each leg's drawing from the midline (m)."""
@@ -85,14 +141,23 @@ class PlantNode:
 
     NAME: ClassVar[str] = 'plant'
     PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS,
-                                               **PlantSettings.PARAMETERS}
+                                               **PlantSettings.PARAMETERS,
+                                               'phases': PHASES[0], **FOOT_PARAMETERS}
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
+        self.phases = check_phases(ctx.parameter('phases'))
         self.settings = PlantSettings.from_parameters(ctx.parameter)
         self.rate_hz = self.settings.rate_hz
         model = ModelConfig.from_parameters(ctx.parameter).build()
-        self.plant = Plant(model, self.settings)
+        self.plant: Plant | DoubleSupportPlant
+        self._pub_diag = None
+        if self.phases == DOUBLE_SUPPORT:
+            foot = foot_geometry(ctx.parameter, model.params.height_m)
+            self.plant = DoubleSupportPlant(model, self.settings, foot=foot)
+            self._pub_diag = ctx.create_publisher(DIAGNOSTICS)
+        else:
+            self.plant = Plant(model, self.settings)
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
         self._current: StepPlan | None = None
@@ -163,11 +228,14 @@ class PlantNode:
             return
         k_now = tick(now, self.rate_hz)
         k_plant = tick(self.plant.t_s, self.rate_hz)
+        double = isinstance(self.plant, DoubleSupportPlant)
+        n_log = len(self.plant.log.times_s) if double else 0
         while k_plant < k_now and not self.finished:
             if self._tau_stamp is None or tick(self._tau_stamp, self.rate_hz) != k_plant:
                 self.missed_commands += 1
             w = inputs_from_torques(self._tau, self._current.stance)
-            w[5] = 0.0  # no swing-ankle torque in single support
+            if not double:  # (the double-support plant zeroes P2 itself after toe off)
+                w[5] = 0.0  # no swing-ankle torque in single support
             self.plant.advance(w, 1.0 / self.rate_hz)
             k_plant += 1
             self.plant.t_s = k_plant / self.rate_hz
@@ -175,9 +243,14 @@ class PlantNode:
             if nxt is None:
                 self.finished = True
             elif nxt.index != self._current.index:
-                self.plant.change_stance(nxt.stance)
+                if isinstance(self.plant, DoubleSupportPlant):
+                    self.plant.change_stance(nxt.stance, nxt)
+                else:
+                    self.plant.change_stance(nxt.stance)
                 self._current = nxt
         self._publish()
+        if isinstance(self.plant, DoubleSupportPlant):
+            self._publish_diagnostics(self.plant, n_log)
 
     def _publish(self) -> None:
         angles, rates, efforts = self.plant.segment_state()
@@ -187,6 +260,26 @@ class PlantNode:
         self._pub_markers.publish(stick_figure(
             self.plant.joint_points(), self.plant.stance.label == 'right', stamp))
         self.published += 1
+
+    def _publish_diagnostics(self, plant: DoubleSupportPlant, n_log: int) -> None:
+        """The double-support status of the interval whose log entries start at ``n_log``."""
+        if self._pub_diag is None:
+            return
+        log = plant.log
+        toe = np.array(log.toe_force[n_log:]).reshape(-1, 2)
+        stance = np.array(log.stance_force[n_log:]).reshape(-1, 2)
+        counts = (log.tension_samples, log.heel_samples, plant.penetration.samples)
+        values = (plant.phase,
+                  repr(float(toe[:, 1].min())) if toe.size else repr(math.nan),
+                  repr(float(stance[:, 1].min())) if stance.size else repr(math.nan),
+                  *(str(int(c)) for c in counts), repr(float(log.max_constraint_m)))
+        bad = any(counts)
+        self._pub_diag.publish(DiagnosticRecord(
+            stamp_s=plant.t_s, name='plant', level=1 if bad else 0,
+            message=f'{plant.phase.replace("_", " ")}' + (
+                ' (toe tension or ground penetration)' if bad else ''),
+            hardware_id='gait_plant',
+            values=tuple(zip(DS_DIAGNOSTICS, values, strict=True))))
 
     def close(self) -> None:
         """Nothing to release (idempotent)."""

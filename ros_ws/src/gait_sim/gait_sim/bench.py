@@ -82,7 +82,7 @@ class BenchConfig:
     """(at most 2 from N = 100 on: plain CasADi + IPOPT takes ~20 s per solve there)"""
     """NLPs per horizon length replayed by the baselines (0: none)."""
     scaling_baselines: tuple[str, ...] = ('casadi_ipopt', 'do_mpc')
-    variants: tuple[str, ...] = ('default', 'rti', 'fatrop_tol_1e-3')
+    variants: tuple[str, ...] = ('default', 'fatrop', 'fatrop_tol_1e-3')
     """Speed variants measured against the IPOPT reference (empty: skip the stage)."""
     quick: bool = False
 

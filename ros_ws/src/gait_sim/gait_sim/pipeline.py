@@ -17,9 +17,9 @@ from pathlib import Path
 from typing import Any
 
 from gait_contract.errors import GaitInputError
-from gait_contract.schedule import end_tick
+from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, SEED_PHASES, check_phases, end_tick
 
-__all__ = ['RunOutcome', 'RunRequest', 'build_parameters', 'run_pipeline']
+__all__ = ['RunOutcome', 'RunRequest', 'build_parameters', 'run_mode_label', 'run_pipeline']
 
 MODES = ('predictive', 'tracking')
 
@@ -39,6 +39,10 @@ class RunRequest:
     """Number of steps; ``None`` = the configuration's."""
     mode: str = 'predictive'
     """``predictive`` (boundary values only) or ``tracking`` (follows the mocap frames)."""
+    phases: str | None = None
+    """Phase mode, one of ``gait_contract.schedule.PHASES`` (``seed``: single support only;
+    ``double-support``: each step starts in double support); ``None`` = the configuration's
+    (``seed`` by default)."""
     config: Path | None = None
     """ROS 2 parameter YAML (the one ``ros2 launch`` uses); ``None`` = built-in defaults."""
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -64,6 +68,8 @@ class RunOutcome:
 def _validate(req: RunRequest) -> None:
     if req.mode not in MODES:
         raise GaitInputError(f'--mode {req.mode!r}: expected one of {", ".join(MODES)}')
+    if req.phases is not None and req.phases not in PHASES:
+        raise GaitInputError(f'--phases {req.phases!r}: expected one of {", ".join(PHASES)}')
     for name, value, lo, hi, unit in (('--mass', req.mass_kg, 20.0, 250.0, 'kg'),
                                       ('--height', req.height_m, 1.0, 2.5, 'm')):
         if value is not None and not (math.isfinite(value) and lo <= value <= hi):
@@ -80,7 +86,8 @@ def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[st
     With ``--mocap``, the subject's height and thigh/shin lengths come from the file's skeleton
     (``gait_mocap.playback.subject_parameters``), as the launch file does. Command-line
     values go to every node that declares the parameter (``subject.mass_kg``,
-    ``subject.height_m``, ``mocap_file``, ``steps``, ``mode``), so all nodes see one subject.
+    ``subject.height_m``, ``mocap_file``, ``steps``, ``mode``, ``phases``), so all nodes see
+    one subject and one phase mode.
     """
     from gait_mocap.playback import subject_parameters
     from gait_sim.params import load_parameters
@@ -98,6 +105,8 @@ def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[st
         cli['subject.height_m'] = float(req.height_m)
     if req.steps is not None:
         cli['steps'] = int(req.steps)
+    if req.phases is not None:
+        cli['phases'] = str(req.phases)
     params: dict[str, dict[str, Any]] = {}
     for cls in node_classes:
         declared = cls.PARAMETERS
@@ -151,6 +160,11 @@ def run_pipeline(
         raise GaitInputError(f'{bag_dir}: exists already; choose another --out')
     classes = graph_node_classes()
     params = build_parameters(req, classes)
+    effective = _effective_parameters(classes, params)
+    phases = _phase_mode(effective)
+    if phases == DOUBLE_SUPPORT and effective['mpc'].get('mode') == 'tracking':
+        raise GaitInputError(f'--phases {DOUBLE_SUPPORT} runs in predictive mode only (the '
+                             'double-support MPC has no tracking); drop --mode tracking')
     try:
         out_dir.mkdir(parents=True, exist_ok=True)
     except OSError as err:
@@ -168,9 +182,9 @@ def run_pipeline(
             rate_hz = float(runtime.nodes['plant'].rate_hz)
             last = end_tick(plans, rate_hz)
             until_s = (last or 0) / rate_hz
-            effective = _effective_parameters(classes, params)
             meta = {
-                'mode': req.mode,
+                'mode': run_mode_label(req.mode, phases),
+                'phases': phases,
                 'mocap': Path(req.mocap).name if req.mocap else 'default gait',
                 'subject': json.dumps({'mass_kg': effective['plant']['subject.mass_kg'],
                                        'height_m': effective['plant']['subject.height_m']},
@@ -199,6 +213,30 @@ def run_pipeline(
     analysis = write_analysis(load_run(bag_dir), out_dir)
     return RunOutcome(out_dir, bag_dir, analysis.metrics, tuple(analysis.figures),
                       analysis.report_path)
+
+
+def run_mode_label(mode: str, phases: str) -> str:
+    """The run's ``mode`` label in the bag metadata (so in ``metrics.json`` and ``report.md``).
+
+    The seed phases keep the plain mode (``predictive``/``tracking``, DESIGN section 11);
+    another phase mode is appended: ``predictive, double-support``. The bare phase mode is
+    also in the metadata key ``phases``.
+    """
+    return mode if phases == SEED_PHASES else f'{mode}, {phases}'
+
+
+def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
+    """The one phase mode of the graph, checked before any node or bag exists.
+
+    Every node declaring ``phases`` must have the same value, one of ``PHASES``.
+    """
+    values = {node: p['phases'] for node, p in effective.items() if 'phases' in p}
+    modes = set(values.values())
+    if len(modes) > 1:
+        listed = ', '.join(f'{node}.phases={v!r}' for node, v in sorted(values.items()))
+        raise GaitInputError(f'the nodes disagree on the phase mode ({listed}); set it once, '
+                             'e.g. in a "/**" section or with --phases')
+    return check_phases(modes.pop()) if modes else SEED_PHASES
 
 
 def _effective_parameters(

@@ -5,6 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gait_contract.schedule import PHASES
 from gait_sim.cli._types import existing_file, positive_float, positive_int
 
 DESCRIPTION = 'run the node graph offline and write bag, metrics, figures'
@@ -20,6 +21,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--mode', choices=('predictive', 'tracking'), default='predictive',
                         help='predictive: each step sees only its boundary postures, duration '
                              'and anthropometrics (default); tracking: follows the mocap frames')
+    parser.add_argument('--phases', metavar='{' + ','.join(PHASES) + '}',
+                        help='seed: single support only, the seed\'s model; double-support: '
+                             'each step starts in double support (both feet loaded) until toe '
+                             'off; default: the configuration\'s (seed)')
     parser.add_argument('--config', type=existing_file, metavar='YAML',
                         help='ROS 2 parameter file (the one the launch file uses)')
     parser.add_argument('--out', type=Path, required=True, metavar='DIR',
@@ -43,7 +48,8 @@ def main(args: argparse.Namespace) -> int:
     if args.rate is not None and not args.live:
         raise GaitInputError('--rate paces the clock for --live only; add --live or drop --rate')
     req = RunRequest(out_dir=args.out, mocap=args.mocap, mass_kg=args.mass,
-                     height_m=args.height, steps=args.steps, mode=args.mode, config=args.config,
+                     height_m=args.height, steps=args.steps, mode=args.mode,
+                     phases=args.phases, config=args.config,
                      paced=args.live, rate=args.rate or 1.0)
     if args.live:
         from gait_sim.live import LiveServer
