@@ -195,6 +195,7 @@ def ds_run(tmp_path_factory):
 def test_double_support_run_is_labelled_and_reaches_its_end_postures(ds_run) -> None:
     metrics = json.loads((ds_run.out_dir / 'metrics.json').read_text())
     assert metrics['mode'] == 'predictive, double-support'
+    assert metrics['phases'] == 'double-support'
     assert 'predictive, double-support' in ds_run.report.read_text()
     meta = yaml.safe_load((ds_run.bag_dir / 'metadata.yaml').read_text())
     custom = meta['rosbag2_bagfile_information']['custom_data']

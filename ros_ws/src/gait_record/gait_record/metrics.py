@@ -211,6 +211,7 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         seed = np.full(len(SEGMENTS), np.nan)
     return {
         'mode': run.mode,
+        'phases': run.phases,
         'mocap': run.mocap_name,
         'subject': run.subject,
         'steps': _steps(run, t1),

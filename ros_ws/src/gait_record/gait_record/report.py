@@ -56,6 +56,7 @@ def _settings_rows(run: RunData, metrics: Mapping[str, Any]) -> list[tuple[str, 
     return [
         ('bag', f'`{run.source}`' if run.source else '(in memory)'),
         ('mode', str(metrics.get('mode') or '-')),
+        ('phases', str(metrics.get('phases') or '-')),
         ('motion capture', f'`{metrics.get("mocap")}`' if metrics.get('mocap') else '-'),
         ('subject', f'{fmt(subject.get("mass_kg"), 1)} kg, {fmt(subject.get("height_m"), 3)} m'
          if subject else '-'),

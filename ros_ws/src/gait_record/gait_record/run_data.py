@@ -210,6 +210,11 @@ class RunData:
         return self.metadata.get('mode')
 
     @property
+    def phases(self) -> str | None:
+        """``'seed'`` or ``'double-support'`` (``--phases``), or None if the bag does not say."""
+        return self.metadata.get('phases')
+
+    @property
     def mocap_name(self) -> str | None:
         """The motion-capture file name (or ``'default gait'``), or None."""
         return self.metadata.get('mocap')
