@@ -138,6 +138,8 @@ def test_a_failed_solve_shifts_the_last_plan(monkeypatch):
 
     monkeypatch.setattr(mpc.ocp, 'warm_solver', broken)
     monkeypatch.setattr(mpc.ocp, 'solver', broken)
+    if mpc._rti is not None:  # the real-time iteration (default solver) crashes too
+        monkeypatch.setattr(mpc._rti, 'solve', lambda *_a, **_kw: broken())
     x = np.concatenate([first.prediction[1], first.prediction_rates[1]])
     r = mpc.solve(0.01, x, plan)
     assert r.held and not r.success and r.status == SolveStatus.FAILED
@@ -207,3 +209,18 @@ def test_tracking_pulls_the_prediction_towards_the_reference():
     assert gap_tracked < abs(free.prediction[mid, 4] - target[4]) - 0.05
     # the end point still holds
     assert abs(tracked.prediction[-1, 4] - plan.zT[4]) < np.radians(1.0)
+
+
+def test_the_parameter_template_fills_the_same_vector_as_the_layout():
+    mpc, plan, _, _ = _solve_once(FAST)
+    assert mpc._p_slices is not None     # the template matched OcpLayout.params
+    n = FAST.knots
+    rng = np.random.default_rng(5)
+    x, w5 = rng.normal(size=10), rng.normal(size=5)
+    h, rate = rng.uniform(0.01, 0.1, n), rng.uniform(1, 9, n)
+    mask, ref = np.array([1.0, 0, 1, 0, 0]), rng.normal(size=(n, 5))
+    got = mpc._params(x, plan, h, rate, w5, mask, ref)
+    want = mpc.ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate,
+                                 w_prev=w5, weights=mpc._weights, mask=mask, ref=ref,
+                                 consts=mpc.ocp.consts)
+    np.testing.assert_array_equal(got, want)

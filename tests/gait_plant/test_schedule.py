@@ -43,3 +43,14 @@ def test_active_plan_switches_exactly_at_the_quantised_boundary():
 def test_a_step_shorter_than_a_tick_keeps_one_tick():
     short = dataclasses.replace(P0, duration_s=0.001)
     assert step_ticks(short, 100.0) == (0, 1)
+
+
+def test_active_plan_memoises_the_quantised_plan_per_plan_and_rate():
+    plans = [P0, P1]
+    first = active_plan(plans, 0.3, 100.0)
+    assert active_plan(plans, 0.31, 100.0) is first   # no rebuild per tick
+    fresh = dataclasses.replace(P0)                    # an equal plan, another object
+    assert active_plan([fresh, P1], 0.3, 100.0) is not first
+    at_50 = active_plan(plans, 0.3, 50.0)              # another grid: quantised again
+    assert at_50 is not first and at_50.t_end_s == pytest.approx(0.56)
+    assert active_plan(plans, 0.57, 50.0).index == 1 and active_plan(plans, 0.57, 100.0).index == 1

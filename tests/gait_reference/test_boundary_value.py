@@ -142,3 +142,38 @@ def test_matches_direct_matrix_solution(lin) -> None:
         z, dz = step.evaluate(t)
         assert np.allclose(z, x[:5], atol=1e-6)
         assert np.allclose(dz, x[5:], atol=1e-5 * np.abs(dz0).max())
+
+
+def _per_mode(step, t: float, order: int) -> np.ndarray:
+    """Oracle: one mode at a time, the closed forms of the module docstring."""
+    m, T = step.modes, step.duration_s
+    x0, xT = m.to_modal(step.z0), m.to_modal(step.zT)
+    out = np.empty(5)
+    for i, (lam, w) in enumerate(zip(m.eigenvalues, m.omega, strict=True)):
+        if m.stable[i]:
+            f = (np.sin, np.cos, np.sin)[order]
+            sign = -1 if order == 1 else 1
+            v = (x0[i] * f(w * (T - t)) * sign + xT[i] * f(w * t)) / np.sin(w * T)
+            v *= (1.0, w, -lam)[order]
+        else:
+            f = (np.sinh, np.cosh, np.sinh)[order]
+            sign = -1 if order == 1 else 1
+            v = (x0[i] * f(w * (T - t)) * sign + xT[i] * f(w * t)) / np.sinh(w * T)
+            v *= (1.0, w, -lam)[order]
+        out[i] = v
+    return m.from_modal(out)
+
+
+def test_modes_evaluated_together_equal_the_per_mode_closed_forms(lin) -> None:
+    B1, A = lin
+    rng = np.random.default_rng(3)
+    step = ballistic_step(B1, A, rng.normal(0, 0.2, 5), rng.normal(0, 0.2, 5), 0.45)
+    ts = np.linspace(0.0, 0.45, 7)
+    z, dz = step.evaluate(ts)
+    acc = step.acceleration(ts)
+    for k, t in enumerate(ts):
+        for order, got in enumerate((z[k], dz[k], acc[k])):
+            np.testing.assert_allclose(got, _per_mode(step, t, order), rtol=1e-9, atol=1e-9)
+        z1, dz1 = step.evaluate(t)     # a scalar time (the reference node's per-tick call)
+        np.testing.assert_allclose(z1, _per_mode(step, t, 0), rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(dz1, _per_mode(step, t, 1), rtol=1e-9, atol=1e-9)

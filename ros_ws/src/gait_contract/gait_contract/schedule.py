@@ -64,15 +64,35 @@ def step_ticks(plan: StepPlan, rate_hz: float) -> tuple[int, int]:
     return k0, k1
 
 
-def quantise_plan(plan: StepPlan, rate_hz: float) -> StepPlan:
-    """``plan`` with start and duration snapped to the control grid (boundary values kept).
+_CACHE_SIZE = 64
+_quantised: dict[int, tuple[StepPlan, float, int, int, StepPlan]] = {}
+"""``id(plan) -> (plan, rate, first tick, end tick, quantised plan)``. The entry holds
+``plan`` itself, so its id cannot be reused while cached (plans are immutable)."""
 
-    ``t_toe_off_s`` is snapped too and clipped into the quantised step.
-    """
+
+def _quantise(plan: StepPlan, rate_hz: float) -> tuple[int, int, StepPlan]:
+    """``(*step_ticks(plan, rate_hz), quantise_plan(plan, rate_hz))``, memoised per plan."""
+    entry = _quantised.get(id(plan))
+    if entry is not None and entry[0] is plan and entry[1] == rate_hz:
+        return entry[2], entry[3], entry[4]
     k0, k1 = step_ticks(plan, rate_hz)
     t0, t1 = k0 / rate_hz, k1 / rate_hz
     toe = min(max(tick(plan.t_toe_off_s, rate_hz) / rate_hz, t0), t1)
-    return dataclasses.replace(plan, t_start_s=t0, duration_s=t1 - t0, t_toe_off_s=toe)
+    q = dataclasses.replace(plan, t_start_s=t0, duration_s=t1 - t0, t_toe_off_s=toe)
+    if len(_quantised) >= _CACHE_SIZE:
+        _quantised.clear()
+    _quantised[id(plan)] = (plan, rate_hz, k0, k1, q)
+    return k0, k1, q
+
+
+def quantise_plan(plan: StepPlan, rate_hz: float) -> StepPlan:
+    """``plan`` with start and duration snapped to the control grid (boundary values kept).
+
+    ``t_toe_off_s`` is snapped too and clipped into the quantised step. The result is
+    memoised per plan object and rate (a plan is immutable), so asking again per control
+    tick returns the same object without rebuilding or re-validating it.
+    """
+    return _quantise(plan, rate_hz)[2]
 
 
 def quantise_plans(plans: Iterable[StepPlan], rate_hz: float) -> tuple[StepPlan, ...]:
@@ -98,11 +118,12 @@ def active_plan(plans: Sequence[StepPlan], t_s: float, rate_hz: float) -> StepPl
     """
     k = tick(t_s, rate_hz)
     found: StepPlan | None = None
+    quantised: StepPlan | None = None
     for plan in plans:
-        k0, k1 = step_ticks(plan, rate_hz)
+        k0, k1, q = _quantise(plan, rate_hz)
         if k0 <= k < k1 and (found is None or plan.t_start_s > found.t_start_s):
-            found = plan
-    return None if found is None else quantise_plan(found, rate_hz)
+            found, quantised = plan, q
+    return quantised
 
 
 def end_tick(plans: Sequence[StepPlan], rate_hz: float) -> int | None:

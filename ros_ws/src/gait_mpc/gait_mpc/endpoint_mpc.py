@@ -171,6 +171,7 @@ class EndpointMpc:
         self._ubx0 = np.full(self.ocp.layout.n_x, np.inf)
         lay = self.ocp.layout
         self._n_stage = lay.knots * (lay.NXS + lay.NUS)
+        self._p_template, self._p_slices = self._parameter_template()
         self._rti: Any = None
         if settings.solver == 'rti':
             from gait_mpc.rti import RtiSolver
@@ -246,7 +247,7 @@ class EndpointMpc:
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != 2 * N_COORDINATES:
             raise ValueError(f'state must have 10 values [z, dz], got {x.size}')
-        if not np.all(np.isfinite(x)):
+        if not np.isfinite(x).all():
             self.solves += 1
             self.failures += 1
             return self._hold(t_s, np.nan_to_num(x), plan, (t_wall, time.process_time()),
@@ -280,9 +281,7 @@ class EndpointMpc:
             ref = np.asarray(reference(t_s + tau, plan), dtype=float).reshape(n, -1)
         else:
             ref = self._zero_ref
-        p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
-                              w_prev=w_prev5, weights=self._weights, mask=const['mask'],
-                              ref=ref, consts=ocp.consts)
+        p = self._params(x, plan, h, rate_scale, w_prev5, const['mask'], ref)
         y_now = float(self._f_sw(x[:N_COORDINATES])[1])
         lbg, ubg = self._bounds(t_s, tau, x, plan, y_now)
         self.solves += 1
@@ -327,7 +326,11 @@ class EndpointMpc:
             if not ok_numeric:
                 sol = None
             success = bool(stats.get('success', False)) or status_text in _IPOPT_OK
-        v, violation, finite = solution_quality(sol, lbg, ubg)
+        if use_rti and torques is not None and sol is not None:
+            # An accepted real-time iteration was checked already (finite, violation).
+            v, violation, finite = sol['x'], sol['violation'], True
+        else:
+            v, violation, finite = solution_quality(sol, lbg, ubg)
         success = finite and success
         usable = finite and violation <= _FEASIBILITY_TOL and (
             success or status_text in _IPOPT_ACCEPTABLE or unified in _LIMITED
@@ -373,7 +376,68 @@ class EndpointMpc:
         if n == 1:
             return np.array([remaining])
         rest = max(remaining - h0, 0.0) / (n - 1)
-        return np.concatenate([[h0], np.full(n - 1, rest)])
+        h = np.full(n, rest)
+        h[0] = h0
+        return h
+
+    def _parameter_template(self) -> tuple[NDArray[np.float64], dict[str, slice] | None]:
+        """The NLP parameter vector with its per-solve parts zero, and where those parts go.
+
+        The constant parts (weights, model constants) are those of ``OcpLayout.params``. The
+        slices follow its documented order; they are checked against ``params`` here once
+        (``None``: not matching, every solve then calls ``params``).
+        """
+        lay, n, nz = self.ocp.layout, self.settings.knots, N_COORDINATES
+
+        def assemble(x0: NDArray, zT: NDArray, dzT: NDArray, h: NDArray, rate: NDArray,
+                     w_prev: NDArray, mask: NDArray, ref: NDArray) -> NDArray[np.float64]:
+            return lay.params(x0=x0, zT=zT, dzT=dzT, h=h, rate_scale=rate, w_prev=w_prev,
+                              weights=self._weights, mask=mask, ref=ref,
+                              consts=self.ocp.consts)
+
+        template = assemble(np.zeros(2 * nz), np.zeros(nz), np.zeros(nz), np.zeros(n),
+                            np.zeros(n), np.zeros(N_ACTUATED), np.zeros(nz),
+                            np.zeros((n, nz)))
+        o = 2 * nz
+        slices = {'x0': slice(0, o), 'zT': slice(o, o + nz), 'dzT': slice(o + nz, o + 2 * nz)}
+        o += 2 * nz
+        slices.update(h=slice(o, o + n), rate=slice(o + n, o + 2 * n),
+                      w_prev=slice(o + 2 * n, o + 2 * n + N_ACTUATED))
+        o += 2 * n + N_ACTUATED + len(self._weights)
+        slices.update(mask=slice(o, o + nz), ref=slice(o + nz, o + nz + n * nz))
+        # The check: distinct values everywhere, both ways.
+        probe = np.arange(1.0, 2 * nz + 2 * nz + 2 * n + N_ACTUATED + nz + n * nz + 1)
+        parts = np.split(probe, np.cumsum([2 * nz, nz, nz, n, n, N_ACTUATED, nz]))
+        sl = slices
+        expected = assemble(*parts[:7], parts[7].reshape(n, nz))
+        got = template.copy()
+        for key, part in zip(('x0', 'zT', 'dzT'), parts[:3], strict=True):
+            got[sl[key]] = part
+        got[sl['h']] = np.sqrt(parts[3])
+        got[sl['rate']] = np.sqrt(parts[4])
+        got[sl['w_prev']] = parts[5]
+        got[sl['mask']] = parts[6]
+        got[sl['ref']] = parts[7]
+        return template, (slices if np.array_equal(got, expected) else None)
+
+    def _params(self, x: NDArray, plan: StepPlan, h: NDArray, rate_scale: NDArray,
+                w_prev5: NDArray, mask: NDArray, ref: NDArray) -> NDArray[np.float64]:
+        """``OcpLayout.params`` of one solve (the same vector, filled into the template)."""
+        sl = self._p_slices
+        if sl is None:
+            return self.ocp.layout.params(
+                x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale, w_prev=w_prev5,
+                weights=self._weights, mask=mask, ref=ref, consts=self.ocp.consts)
+        p = self._p_template.copy()
+        p[sl['x0']] = x
+        p[sl['zT']] = plan.zT
+        p[sl['dzT']] = plan.dzT
+        p[sl['h']] = np.sqrt(h)
+        p[sl['rate']] = np.sqrt(rate_scale)
+        p[sl['w_prev']] = w_prev5
+        p[sl['mask']] = mask
+        p[sl['ref']] = np.ravel(ref)
+        return p
 
     def _constants_of(self, plan: StepPlan) -> dict[str, Any]:
         """What stays fixed during a step: reference, mask, boundary ranges and heights.
@@ -471,7 +535,7 @@ class EndpointMpc:
             self.rti_fallbacks += 1
             return None, None, 0, 'RTI_EXCEPTION'
         sol = {'x': res.x, 'g': res.g, 'f': res.f, 'lam_g': res.lam_g,
-               'lam_x': np.zeros(res.x.size)}
+               'lam_x': np.zeros(res.x.size), 'violation': res.violation}
         if not (res.finite and res.qp_ok and res.violation <= _FEASIBILITY_TOL):
             self.rti_fallbacks += 1
             return None, None, res.steps, 'RTI_FALLBACK'

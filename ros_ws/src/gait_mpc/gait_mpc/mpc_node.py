@@ -192,6 +192,7 @@ class MpcNode:
         self.rate_hz = self.settings.rate_hz
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
+        self._targets: dict[int, tuple[StepPlan, StepPlan]] = {}   # index -> (plan, target)
         self._last: tuple[int, np.ndarray] | None = None
         self._prepared: set[int] = set()
         self._warned: set[str] = set()
@@ -218,10 +219,20 @@ class MpcNode:
             return
         self._plans[plan.index] = plan
         self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
+        self._targets.clear()   # a new plan can change the next step of any step
         if isinstance(self.mpc, DoubleSupportMpc) and self.ds_reference == 'landing':
             self.mpc.reference = boundary_reference(tuple(self._plans.values()))
 
     def _target(self, plan: StepPlan) -> StepPlan:
+        """The end state the MPC aims at for ``plan`` (built once per plan and plan set)."""
+        cached = self._targets.get(plan.index)
+        if cached is not None and cached[0] is plan:
+            return cached[1]
+        target = self._build_target(plan)
+        self._targets[plan.index] = (plan, target)
+        return target
+
+    def _build_target(self, plan: StepPlan) -> StepPlan:
         later = [p for p in self._qplans if p.t_start_s > plan.t_start_s]
         nxt = min(later, key=lambda p: p.t_start_s) if later else None
         if self.ds_settings is not None:
@@ -273,7 +284,8 @@ class MpcNode:
         theta, omega = state
         x = np.concatenate([coordinates_from_segments(theta, plan.stance),
                             coordinates_from_segments(omega, plan.stance)])
-        if (self.settings.presolve and isinstance(self.mpc, EndpointMpc)
+        if (self.settings.presolve and len(self._prepared) < len(self._qplans)
+                and isinstance(self.mpc, EndpointMpc)
                 and any(p.index not in self._prepared for p in self._qplans)):
             self._prepare_all()
         target = self._target(plan)

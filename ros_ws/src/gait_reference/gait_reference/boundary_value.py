@@ -20,6 +20,7 @@ Coordinates: ``z = [psi, alpha1, alpha2, beta1, beta2]`` (rad), order
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -109,6 +110,31 @@ def _as_vec(v: ArrayLike, name: str) -> NDArray[np.float64]:
 
 
 @dataclass(frozen=True)
+class _StepConstants:
+    """Per-class mode data of a ``BallisticStep``: stable ``st``, unstable ``un``, ``zero``.
+
+    Index arrays into the modes, their ``omega`` (rad/s), eigenvalues (1/s^2), modal boundary
+    values (rad), ``sin(w T)`` (stable) and ``1 - exp(-2 w T)`` (unstable).
+    """
+
+    st: NDArray[np.intp]
+    st_w: NDArray[np.float64]
+    st_lam: NDArray[np.float64]
+    st_x0: NDArray[np.float64]
+    st_xT: NDArray[np.float64]
+    st_den: NDArray[np.float64]
+    un: NDArray[np.intp]
+    un_w: NDArray[np.float64]
+    un_lam: NDArray[np.float64]
+    un_x0: NDArray[np.float64]
+    un_xT: NDArray[np.float64]
+    un_q: NDArray[np.float64]
+    zero: NDArray[np.intp]
+    zero_x0: NDArray[np.float64]
+    zero_xT: NDArray[np.float64]
+
+
+@dataclass(frozen=True)
 class BallisticStep:
     """The ballistic trajectory between two postures in ``duration_s`` seconds.
 
@@ -124,47 +150,69 @@ class BallisticStep:
     zT: NDArray[np.float64]
     duration_s: float
 
-    def _modal(self, t: NDArray[np.float64], order: int) -> NDArray[np.float64]:
-        """``d^order x / dt^order`` at times ``t`` (k,), shape (k, 5)."""
+    @functools.cached_property
+    def _constants(self) -> _StepConstants:
+        """What every evaluation shares (modal boundary values, mode classes), built once."""
+        m = self.modes
         T = self.duration_s
-        x0 = self.modes.to_modal(self.z0)
-        xT = self.modes.to_modal(self.zT)
+        x0 = m.to_modal(self.z0)
+        xT = m.to_modal(self.zT)
+        st = np.flatnonzero(m.stable)
+        un = np.flatnonzero(m.unstable)
+        zero = np.setdiff1d(np.arange(5), np.concatenate([st, un]))
+        w, lam = m.omega, m.eigenvalues
+        return _StepConstants(
+            st=st, st_w=w[st], st_lam=lam[st], st_x0=x0[st], st_xT=xT[st],
+            st_den=np.array([math.sin(wi * T) for wi in w[st]]),
+            un=un, un_w=w[un], un_lam=lam[un], un_x0=x0[un], un_xT=xT[un],
+            un_q=np.array([-math.expm1(-2.0 * wi * T) for wi in w[un]]),
+            zero=zero, zero_x0=x0[zero], zero_xT=xT[zero])
+
+    def _modal(self, t: NDArray[np.float64], order: int) -> NDArray[np.float64]:
+        """``d^order x / dt^order`` at times ``t`` (k,), shape (k, 5).
+
+        The modes of one class are evaluated together (the same elementwise operations as
+        one mode at a time, so the values are identical).
+        """
+        T = self.duration_s
+        c = self._constants
+        tc = t[:, None]
+        s = T - tc
         out = np.empty((t.size, 5))
-        for i, (lam, w) in enumerate(zip(self.modes.eigenvalues, self.modes.omega,
-                                         strict=True)):
-            s = T - t
-            if self.modes.stable[i]:
-                den = math.sin(w * T)
-                if order == 0:
-                    v = (x0[i] * np.sin(w * s) + xT[i] * np.sin(w * t)) / den
-                elif order == 1:
-                    v = w * (-x0[i] * np.cos(w * s) + xT[i] * np.cos(w * t)) / den
-                else:
-                    v = -lam * (x0[i] * np.sin(w * s) + xT[i] * np.sin(w * t)) / den
-            elif self.modes.unstable[i]:
-                # sinh(w s)/sinh(w T) etc. in a form that cannot overflow for large w T.
-                q = -math.expm1(-2.0 * w * T)
+        if c.st.size:
+            w = c.st_w
+            if order == 0:
+                v = (c.st_x0 * np.sin(w * s) + c.st_xT * np.sin(w * tc)) / c.st_den
+            elif order == 1:
+                v = w * (-c.st_x0 * np.cos(w * s) + c.st_xT * np.cos(w * tc)) / c.st_den
+            else:
+                v = -c.st_lam * (c.st_x0 * np.sin(w * s) + c.st_xT * np.sin(w * tc)) / c.st_den
+            out[:, c.st] = v
+        if c.un.size:
+            # sinh(w s)/sinh(w T) etc. in a form that cannot overflow for large w T.
+            w, q = c.un_w, c.un_q
 
-                def sh(u: NDArray[np.float64], w: float = w, q: float = q) -> NDArray[np.float64]:
-                    return np.exp(w * (u - T)) * (-np.expm1(-2.0 * w * u)) / q
+            def sh(u: NDArray[np.float64]) -> NDArray[np.float64]:
+                return np.exp(w * (u - T)) * (-np.expm1(-2.0 * w * u)) / q
 
-                def ch(u: NDArray[np.float64], w: float = w, q: float = q) -> NDArray[np.float64]:
-                    return np.exp(w * (u - T)) * (1.0 + np.exp(-2.0 * w * u)) / q
+            def ch(u: NDArray[np.float64]) -> NDArray[np.float64]:
+                return np.exp(w * (u - T)) * (1.0 + np.exp(-2.0 * w * u)) / q
 
-                if order == 0:
-                    v = x0[i] * sh(s) + xT[i] * sh(t)
-                elif order == 1:
-                    v = w * (-x0[i] * ch(s) + xT[i] * ch(t))
-                else:
-                    v = -lam * (x0[i] * sh(s) + xT[i] * sh(t))
-            else:  # lambda == 0: uniform motion
-                if order == 0:
-                    v = x0[i] + (xT[i] - x0[i]) * t / T
-                elif order == 1:
-                    v = np.full_like(t, (xT[i] - x0[i]) / T)
-                else:
-                    v = np.zeros_like(t)
-            out[:, i] = v
+            if order == 0:
+                v = c.un_x0 * sh(s) + c.un_xT * sh(tc)
+            elif order == 1:
+                v = w * (-c.un_x0 * ch(s) + c.un_xT * ch(tc))
+            else:
+                v = -c.un_lam * (c.un_x0 * sh(s) + c.un_xT * sh(tc))
+            out[:, c.un] = v
+        if c.zero.size:  # lambda == 0: uniform motion
+            if order == 0:
+                v = c.zero_x0 + (c.zero_xT - c.zero_x0) * tc / T
+            elif order == 1:
+                v = np.broadcast_to((c.zero_xT - c.zero_x0) / T, (t.size, c.zero.size))
+            else:
+                v = np.zeros((t.size, c.zero.size))
+            out[:, c.zero] = v
         return out
 
     def _eval(self, t: ArrayLike, order: int) -> NDArray[np.float64]:
