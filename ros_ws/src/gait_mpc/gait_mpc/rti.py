@@ -137,6 +137,15 @@ class RtiSolver:
         self._slices = [slice(int(a), int(b)) for a, b in itertools.pairwise(sizes)]
         self.f_step = ca.Function('rti_step', [U, P, LB, UB], [ca.vertcat(*outputs)],
                                   ['u', 'p', 'lbc', 'ubc'], ['out'])
+        # Evaluated through a buffer bound to these arrays: no argument or result
+        # conversion per call (about a third of the call's time).
+        self._args = [np.zeros(nu * n), np.zeros(lay.n_p), np.zeros(self.rows.size),
+                      np.zeros(self.rows.size)]
+        self._out = np.zeros(int(sizes[-1]))
+        self._buffer, self._eval = self.f_step.buffer()
+        for i, arg in enumerate(self._args):
+            self._buffer.set_arg(i, memoryview(arg))
+        self._buffer.set_res(0, memoryview(self._out))
 
     def _decision(self, u: ca.SX, p: ca.SX) -> ca.SX:
         """The NLP's decision vector as a function of the scaled accelerations ``u``.
@@ -185,14 +194,21 @@ class RtiSolver:
             RuntimeError: a CasADi evaluation failed.
         """
         u = np.asarray(u0, dtype=float).reshape(-1)
-        lbc, ubc = lbg[self.rows], ubg[self.rows]
+        arg_u, arg_p, arg_lb, arg_ub = self._args
+        arg_p[:] = p
+        arg_lb[:] = lbg[self.rows]
+        arg_ub[:] = ubg[self.rows]
         sl = self._slices
         qp_ok = True
         steps = 0
         while True:
-            out = self.f_step(u, p, lbc, ubc).full().reshape(-1)
+            arg_u[:] = u
+            self._eval()
+            if self._buffer.ret() != 0:
+                raise RuntimeError(f'rti_step evaluation failed ({self._buffer.ret()})')
+            out = self._out.copy()
             steps += 1
-            qp_ok = qp_ok and bool(self.f_step.stats().get('success', False))
+            qp_ok = qp_ok and bool(self._buffer.stats().get('success', False))
             u = out[sl[0]]
             g = out[sl[2]]
             finite = bool(np.all(np.isfinite(out)))
