@@ -119,7 +119,7 @@ def test_boundary_reference_joins_the_boundary_states() -> None:
     z0, zT, dz0, dzT = (rng.uniform(-1, 1, 5) for _ in range(4))
     plan = StepPlan(index=3, stance=Stance.RIGHT, t_start_s=0.4, duration_s=0.5,
                     t_toe_off_s=0.55, z0=z0, zT=zT, dz0=dz0, dzT=dzT)
-    ref = boundary_reference([plan])
+    ref = boundary_reference([plan], swing_fraction=1.0)
     eps = 1e-6
     t = np.array([0.4, 0.4 + eps, 0.9 - eps, 0.9])
     z = ref(t, plan)
@@ -134,6 +134,45 @@ def test_boundary_reference_joins_the_boundary_states() -> None:
     cap = captured_boundary_plans([plan], fd)[0]
     assert np.allclose(cap.dz0[[1, 3]], [0.0, 1.0]) and np.allclose(cap.dzT[[1, 3]], [2, 3])
     assert np.allclose(cap.dz0[[0, 2, 4]], dz0[[0, 2, 4]])
+
+
+def test_swing_fraction_compresses_only_the_swing_thigh() -> None:
+    rng = np.random.default_rng(7)
+    z0, zT, dz0, dzT = (rng.uniform(-1, 1, 5) for _ in range(4))
+    plan = StepPlan(index=0, stance=Stance.LEFT, t_start_s=0.2, duration_s=0.5,
+                    t_toe_off_s=0.3, z0=z0, zT=zT, dz0=dz0, dzT=dzT)
+    plain = boundary_reference([plan], swing_fraction=1.0)
+    ref = boundary_reference([plan], swing_fraction=0.6)
+    t = np.linspace(0.2, 0.7, 41)
+    others = [0, 1, 3, 4]
+    assert np.allclose(ref(t, plan)[:, others], plain(t, plan)[:, others])
+    eps = 1e-6
+    t_end = 0.2 + 0.6 * 0.5                               # the swing thigh's own end
+    a = ref(np.array([0.2, 0.2 + eps, t_end - eps, t_end, 0.65, 0.7]), plan)[:, 2]
+    assert a[0] == pytest.approx(z0[2]) and a[3] == pytest.approx(zT[2])
+    assert (a[1] - a[0]) / eps == pytest.approx(dz0[2], abs=1e-4)
+    assert (a[3] - a[2]) / eps == pytest.approx(dzT[2], abs=1e-4)
+    assert a[4] == pytest.approx(zT[2]) and a[5] == pytest.approx(zT[2])   # held after
+    for bad in (0.0, -0.1, 1.5):
+        with pytest.raises(ValueError, match='swing_fraction'):
+            boundary_reference([plan], swing_fraction=bad)
+
+
+def test_swing_tracking_weight_and_clearance_settings() -> None:
+    s = DoubleSupportSettings(tracking_weight=3000.0, tracking_coordinates='psi,alpha1',
+                              swing_tracking_weight=1000.0)
+    assert np.allclose(s.tracking_weights, [3000, 3000, 1000, 0, 0])
+    off = DoubleSupportSettings(tracking_weight=3000.0, swing_tracking_weight=0.0)
+    assert np.allclose(off.tracking_weights, [3000, 3000, 0, 0, 0])
+    for name in ('swing_tracking_weight', 'clearance_m', 'toe_off_lead_s'):
+        with pytest.raises(ConfigError, match=name):
+            DoubleSupportSettings(**{name: -1.0})
+    for bad in (0.0, 1.5, float('nan')):
+        with pytest.raises(ConfigError, match='swing_fraction'):
+            DoubleSupportSettings(swing_fraction=bad)
+    assert {'mpc.double_support.swing_tracking_weight', 'mpc.double_support.clearance_m',
+            'mpc.double_support.toe_off_lead_s', 'mpc.double_support.swing_fraction'} <= set(
+                DoubleSupportSettings.PARAMETERS)
 
 
 def test_tracking_pulls_the_prediction_to_the_reference(walk) -> None:
@@ -161,7 +200,10 @@ def test_one_solve_respects_the_contact_constraints(walk) -> None:
     mpc.reset()
     r = mpc.solve(plan.t_start_s, x, plan)
     assert r.success and not r.held and r.max_violation < 1e-5
-    _, delta = phase_grid(plan.t_start_s, plan, SETTINGS.period_s, SETTINGS.knots)
+    # the toe contact ends toe_off_lead_s before the plan's toe off
+    lead = mpc.ds_settings.toe_off_lead_s
+    early = dataclasses.replace(plan, t_toe_off_s=max(plan.t_start_s, plan.t_toe_off_s - lead))
+    _, delta = phase_grid(plan.t_start_s, early, SETTINGS.period_s, SETTINGS.knots)
     forces = mpc.planned_toe_forces()
     ds_rows = forces[forces[:, 2] > 0.5]
     assert len(ds_rows) == int(delta.sum()) >= 2
@@ -187,11 +229,13 @@ def test_closed_loop_double_support(walk) -> None:
     assert out.tension_samples == 0 and out.heel_samples == 0
     assert out.swing_penetration.samples == 0
     assert out.stance_force[:, 1].min() > 0.0
-    # the phases follow the plans: double support from each start to its toe off
+    # the phases follow the plans: double support from each start to its toe off (brought
+    # forward by toe_off_lead_s)
     q = loop.plans
+    lead = walk[0].ds_settings.toe_off_lead_s
     for plan in q:
         sel = (loop.times_s >= plan.t_start_s - 1e-9) & (loop.times_s < plan.t_end_s - 1e-9)
-        in_ds = loop.times_s[sel] < plan.t_toe_off_s - 1e-9
+        in_ds = loop.times_s[sel] < max(plan.t_start_s, plan.t_toe_off_s - lead) - 1e-9
         assert np.array_equal(out.phase[sel].astype(bool), in_ds)
     # trailing ankle torque only in double support
     tau = loop.torques

@@ -151,7 +151,8 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
     # the oracle: the same controller core, solved directly on the double-support target
     q0, q1 = quantise_plans(plans, 100.0)
     # (default reference: the capture's boundary states with its finite-difference rates)
-    reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates))
+    reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates),
+                                   swing_fraction=n.ds_settings.swing_fraction)
     core = DoubleSupportMpc(cases.model(), MpcSettings(knots=6, jit=False),
                             reference=reference)
     res = core.solve(0.0, np.concatenate([first.z0, first.dz0]), phase_target(q0, q1))

@@ -92,6 +92,25 @@ def test_an_interval_across_toe_off_is_split() -> None:
     assert a.t_s == pytest.approx(0.02)
 
 
+def test_toe_off_lead_releases_the_toe_earlier() -> None:
+    w = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -20.0])
+    lead = DoubleSupportPlant(MODEL, PlantSettings(), toe_off_lead_s=0.04)
+    same = DoubleSupportPlant(MODEL, PlantSettings())
+    lead.reset(_plan(toe_off_s=0.1))
+    same.reset(_plan(toe_off_s=0.06))         # the oracle: the same toe off, given directly
+    assert lead.t_toe_off_s == pytest.approx(0.06)
+    for p in (lead, same):
+        p.advance(w, 0.08)
+    assert lead.phase == same.phase == Phase.SINGLE
+    assert np.allclose(lead.x, same.x, atol=1e-12)
+    # a lead longer than the double support: none, from the step start
+    short = DoubleSupportPlant(MODEL, PlantSettings(), toe_off_lead_s=0.2)
+    short.reset(_plan(toe_off_s=0.1))
+    assert short.phase == Phase.SINGLE and short.t_toe_off_s == pytest.approx(0.0)
+    with pytest.raises(ValueError, match='toe_off_lead_s'):
+        DoubleSupportPlant(MODEL, toe_off_lead_s=-0.01)
+
+
 def test_generalised_torques_include_the_foot_in_double_support(plant) -> None:
     w = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     plant.advance(w, 0.01)

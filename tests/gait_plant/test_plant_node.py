@@ -12,6 +12,7 @@ from gait_contract.layouts import TORQUE_COMMAND
 from gait_contract.records import JointStateRecord, MarkerArrayRecord, MultiArrayRecord, StepPlan
 from gait_contract.topics import MPC_TORQUE_COMMAND, PLANT_MARKERS, PLANT_SEGMENT_ANGLES, STEP_PLAN
 from gait_model.config import ModelConfig
+from gait_model.double_support import TOE_OFF_LEAD_S
 from gait_plant.plant import Plant
 from gait_plant.plant_node import LEG_OFFSET_M, PlantNode
 from tests.fake_context import Bus, FakeContext
@@ -140,13 +141,17 @@ def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strike
     from gait_contract.records import DiagnosticRecord
     from gait_contract.topics import DIAGNOSTICS
     from gait_plant.double_support import DoubleSupportPlant, Phase
-    from gait_plant.plant_node import DS_DIAGNOSTICS
+    from gait_plant.plant_node import DS_DIAGNOSTICS, TOE_OFF_LEAD_KEY
 
     first, second, foot = _ds_plans()
+    default = PlantNode(FakeContext(PlantNode, Bus(), {'phases': 'double-support'}))
+    assert default.plant.toe_off_lead_s == TOE_OFF_LEAD_S > 0   # the MPC's default too
     bus = Bus()
-    ctx = FakeContext(PlantNode, bus, {'phases': 'double-support'})
+    # (these short plans leave toe off 20 ms after each start: the toe is released on time)
+    ctx = FakeContext(PlantNode, bus, {'phases': 'double-support', TOE_OFF_LEAD_KEY: 0.0})
     node = PlantNode(ctx)
     assert isinstance(node.plant, DoubleSupportPlant) and DIAGNOSTICS in ctx.publishers
+    assert node.plant.toe_off_lead_s == 0.0
     for p in (first, second):
         bus.deliver(STEP_PLAN, p.to_record())
     (period, tick), = ctx.timers

@@ -23,7 +23,7 @@ mocap_playback:
       thigh_length_m: 0.0
       shin_length_m: 0.0
       foot_length_m: 0.0
-      toe_reach_fraction: 0.5
+      toe_reach_fraction: 0.77
       ankle_height_m: 0.0
 reference:
   ros__parameters:
@@ -45,14 +45,14 @@ mpc:
       thigh_length_m: 0.0
       shin_length_m: 0.0
       foot_length_m: 0.0
-      toe_reach_fraction: 0.5
+      toe_reach_fraction: 0.77
       ankle_height_m: 0.0
     mpc:
       rate_hz: 100.0
       solver: rti
       knots: 12
       rti:
-        max_steps: 2
+        max_steps: 4
       max_iter: 100
       tol: 0.0001
       deadline_s: 0.0
@@ -95,9 +95,12 @@ mpc:
         stance_unilateral: true
         target: next_step
         regularisation: 0.0001
-        tracking_weight: 10000.0
+        tracking_weight: 3000.0
         tracking_coordinates: psi,alpha1
-        swing_tracking_weight: 0.0
+        swing_tracking_weight: 1000.0
+        swing_fraction: 0.75
+        clearance_m: 0.115
+        toe_off_lead_s: 0.06
     mode: predictive
     mocap_file: ''
     steps: 2
@@ -116,7 +119,7 @@ plant:
       thigh_length_m: 0.0
       shin_length_m: 0.0
       foot_length_m: 0.0
-      toe_reach_fraction: 0.5
+      toe_reach_fraction: 0.77
       ankle_height_m: 0.0
     plant:
       rate_hz: 100.0
@@ -125,6 +128,9 @@ plant:
       integrator: rk4
       ground_tolerance_m: 0.005
     phases: seed
+    mpc:
+      double_support:
+        toe_off_lead_s: 0.06
 recorder:
   ros__parameters:
     output_dir: bag

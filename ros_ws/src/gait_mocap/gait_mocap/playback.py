@@ -111,14 +111,13 @@ def double_support_plans(schedule: StepSchedule, model: Any, foot: Any,
                          landing: str = 'braced') -> tuple[StepPlan, ...]:
     """The schedule's plans with boundary rates consistent with double support.
 
-    ``gait_mpc.double_support.landing_plans`` of ``schedule.plans`` with the capture's hip
+    ``gait_model.double_support.landing_plans`` of ``schedule.plans`` with the capture's hip
     velocity and finite-difference stance rates at the heel strikes (boundary values only),
     for the closed-chain model of ``model`` (a ``gait_model.BipedModel``) with ``foot`` (a
     ``gait_model.double_support.FootGeometry``). ``landing``: ``'braced'`` (default),
     ``'impact'`` or ``'fd'``.
     """
-    from gait_model.double_support import build_double_support
-    from gait_mpc.double_support import landing_plans
+    from gait_model.double_support import build_double_support, landing_plans
 
     return landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
                          build_double_support(model, foot), landing)

@@ -11,11 +11,11 @@ step's heel strike (mocap time ``schedule.t0_s``). After the window it publishes
 
 With ``phases='double-support'`` the published plans are the schedule's plans with boundary
 rates consistent with both contacts of double support
-(``gait_mpc.double_support.landing_plans``, mode ``double_support.landing``, default
+(``gait_model.double_support.landing_plans``, mode ``double_support.landing``, default
 ``'braced'``): the captured heel strikes mapped through a rigid landing impact, using only
 boundary values (the capture's hip velocity and finite-difference rates at the heel
 strikes). The trailing foot is the one the plant and the MPC use
-(``gait_plant.plant_node.FOOT_PARAMETERS``). With ``'seed'`` (default) they are the
+(``gait_model.double_support.FOOT_PARAMETERS``). With ``'seed'`` (default) they are the
 schedule's pinned-foot plans.
 
 A bad file or setting raises ``GaitInputError`` from the constructor (it is configuration,
@@ -33,12 +33,12 @@ from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
 from gait_contract.topics import MOCAP_MARKERS, MOCAP_SEGMENT_ANGLES, STEP_PLAN
 from gait_mocap.playback import Playback, double_support_plans, load_schedule
 from gait_model.config import ModelConfig
-from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
+from gait_model.double_support import FOOT_PARAMETERS, foot_geometry
 
 __all__ = ['LANDING_MODES', 'PlaybackNode']
 
 LANDING_MODES: tuple[str, ...] = ('braced', 'impact', 'fd')
-"""Values of ``double_support.landing`` (``gait_mpc.double_support.LANDINGS``)."""
+"""Values of ``double_support.landing`` (``gait_model.double_support.LANDINGS``)."""
 
 
 class PlaybackNode:

@@ -43,29 +43,38 @@ that impact for any free-hip pre-impact velocity, optionally with the landing kn
 
 from __future__ import annotations
 
+import dataclasses
 import math
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from gait_contract.joints import N_COORDINATES, N_INPUTS
+from gait_contract.records import StepPlan
 from gait_model.anthropometry import SubjectError
 from gait_model.dynamics import BipedModel, relabel
 
 __all__ = [
     'BALL_REACH_FRACTION',
+    'FOOT_PARAMETERS',
     'HEEL_STRIKE_MODES',
+    'LANDINGS',
     'MAX_LIFT',
     'MIN_LIFT',
+    'TOE_OFF_LEAD_S',
     'TOE_TIP_REACH_FRACTION',
     'DoubleSupportModel',
     'FootGeometry',
     'HeelStrike',
     'build_double_support',
     'contact_impact',
+    'foot_geometry',
     'heel_strike',
+    'landing_plans',
 ]
 
 HEEL_STRIKE_MODES: tuple[str, ...] = ('relabel', 'impact')
@@ -90,6 +99,10 @@ BALL_REACH_FRACTION = 0.5
 """Ankle to the ball of the foot, in foot lengths (horizontal, foot flat)."""
 TOE_TIP_REACH_FRACTION = 0.77
 """Ankle to the toe tip, in foot lengths (horizontal, foot flat)."""
+TOE_OFF_LEAD_S = 0.06
+"""How long (s) before the detected toe off (Zeni) the toe contact of double support ends by
+default: the toe is nearly unloaded at the end of pre-swing (chosen by leave-one-out over
+the six CMU trials, docs/double_support.md)."""
 
 
 @dataclass(frozen=True)
@@ -135,6 +148,26 @@ class FootGeometry:
         reach = float(reach_fraction) * _FOOT_LENGTH_FRACTION * h
         ha = _ANKLE_HEIGHT_FRACTION * h
         return cls(length_m=math.hypot(reach, ha), ankle_height_m=ha)
+
+
+FOOT_PARAMETERS: dict[str, Any] = {
+    'model.foot_length_m': 0.0, 'model.toe_reach_fraction': TOE_TIP_REACH_FRACTION,
+    'model.ankle_height_m': 0.0,
+}
+"""The trailing foot of double support (the keys and defaults of
+``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
+nodes; 0 = from the subject's height)."""
+
+
+def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
+    """The trailing foot from the ``FOOT_PARAMETERS`` read with ``get(name)`` (m).
+
+    The rule of ``DoubleSupportSettings.foot``: a length or height of 0 is taken from
+    ``FootGeometry.from_height(height_m, toe_reach_fraction)``.
+    """
+    default = FootGeometry.from_height(height_m, float(get('model.toe_reach_fraction')))
+    return FootGeometry(float(get('model.foot_length_m')) or default.length_m,
+                        float(get('model.ankle_height_m')) or default.ankle_height_m)
 
 
 @dataclass(frozen=True)
@@ -505,3 +538,56 @@ def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
     loss = 0.5 * float(dq @ M7 @ dq - dq_plus @ M7 @ dq_plus)
     return HeelStrike(zz, dq_plus[2:].copy(), toe, impulse, loss,
                       float(np.max(np.abs(dq_plus[2:] - dq[2:]))))
+
+
+# ------------------------------------------------------------------------------------------
+# Boundary states of double support from captured heel strikes
+# ------------------------------------------------------------------------------------------
+LANDINGS: tuple[str, ...] = ('impact', 'braced', 'thigh', 'fd')
+"""How ``landing_plans`` makes the captured heel strikes consistent with double support:
+``'impact'`` (rigid landing impact of the captured state), ``'braced'`` (the same with the
+landing knee braced: it keeps its captured flexion rate through the impact), ``'thigh'``
+(the landing thigh keeps its captured rate, the knee gives) or ``'fd'`` (the captured
+finite-difference rates projected onto the contacts in the kinetic-energy metric)."""
+
+
+def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
+                  fd_stance_rates: NDArray[np.float64], ds: DoubleSupportModel,
+                  mode: str = 'braced') -> tuple[StepPlan, ...]:
+    """Plans whose boundary rates are the captured heel strikes after a rigid landing impact.
+
+    At each captured heel strike (a step's start, and its end = the next step's start) the
+    pre-impact state is the capture itself in the free-hip form: the hip velocity and every
+    segment's finite-difference rate (the landing ankle still moving, as Zeni's heel strike
+    finds it). ``gait_model.double_support.contact_impact`` then stops the landing ankle and
+    keeps the trailing foot on its toe, which gives a state consistent with both contacts of
+    double support. ``dz0`` is that state, ``dzT`` the one at the end (in this step's labels).
+    Only boundary values are used (predictive-honest).
+
+    Args:
+        plans: the step plans (e.g. ``gait_mocap.steps.plan_steps``).
+        hip_velocity: (k, 2, 2) capture hip velocity at (start, end) of each step (m/s).
+        fd_stance_rates: (k, 2, 2) finite-difference stance rates ``(dalpha1, dbeta1)`` at
+            (start, end) (rad/s) that the plans' pinned-foot rates replaced.
+        ds: the double-support model.
+        mode: one of ``LANDINGS`` (default ``'braced'``).
+    """
+    if mode not in LANDINGS:
+        raise ValueError(f'landing mode {mode!r}: expected one of {LANDINGS}')
+
+    def consistent(z: NDArray, dz_fd: NDArray, v_hip: NDArray) -> NDArray[np.float64]:
+        if mode == 'fd':
+            return ds.project_velocity(z, dz_fd, ds.toe_point(z))
+        return contact_impact(ds, z, np.concatenate([v_hip, dz_fd]),
+                              lock_knee=mode == 'braced', lock_thigh=mode == 'thigh').dz
+
+    out = []
+    for k, plan in enumerate(plans):
+        fd0 = np.array(plan.dz0, dtype=float)
+        fd0[[1, 3]] = fd_stance_rates[k, 0]
+        dz0 = consistent(np.asarray(plan.z0), fd0, hip_velocity[k, 0])
+        fdT = np.array(plan.dzT, dtype=float)
+        fdT[[1, 3]] = fd_stance_rates[k, 1]
+        after = consistent(relabel(np.asarray(plan.zT)), relabel(fdT), hip_velocity[k, 1])
+        out.append(dataclasses.replace(plan, dz0=dz0, dzT=relabel(after)))
+    return tuple(out)

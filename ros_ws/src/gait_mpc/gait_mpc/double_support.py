@@ -64,7 +64,15 @@ from gait_contract.joints import (
 from gait_contract.layouts import SolveStatus
 from gait_contract.records import StepPlan
 from gait_contract.schedule import quantise_plans, step_ticks
-from gait_model.double_support import DoubleSupportModel, FootGeometry, build_double_support
+from gait_model.double_support import (
+    LANDINGS,
+    TOE_OFF_LEAD_S,
+    TOE_TIP_REACH_FRACTION,
+    DoubleSupportModel,
+    FootGeometry,
+    build_double_support,
+    landing_plans,
+)
 from gait_model.dynamics import relabel
 from gait_mpc._params import flatten, parameters_of, values_from
 from gait_mpc.closed_loop import ClosedLoopResult, StepEnd
@@ -130,21 +138,42 @@ class DoubleSupportSettings:
     """Weight (>= 0) pulling the unused toe multiplier and ``P2`` to 0 in single support."""
     foot_length_m: float = field(default=0.0, metadata=_key('model.foot_length_m'))
     """Ankle to toe contact (m); 0 = ``FootGeometry.from_height`` with ``toe_reach``."""
-    toe_reach: float = field(default=0.5, metadata=_key('model.toe_reach_fraction'))
-    """Toe contact in front of the ankle, in foot lengths (0.5 ball, default; 0.77 toe tip,
-    measured better with the boundary reference: ``docs/double_support.md``; the plant node's
-    ``FOOT_PARAMETERS`` must agree)."""
+    toe_reach: float = field(default=TOE_TIP_REACH_FRACTION,
+                             metadata=_key('model.toe_reach_fraction'))
+    """Toe contact in front of the ankle, in foot lengths: 0.77 the toe tip (default,
+    measured better with the boundary reference than 0.5, the ball: ``docs/double_support.md``;
+    the plant node reads the same key)."""
     ankle_height_m: float = field(default=0.0, metadata=_key('model.ankle_height_m'))
     """Ankle above the ground with the foot flat (m); 0 = from the height."""
     tracking_weight: float = field(
-        default=1e4, metadata=_key('mpc.double_support.tracking_weight'))
+        default=3e3, metadata=_key('mpc.double_support.tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
-    one) on ``tracking_coordinates``; 0 = none. Default 1e4 (leave-one-out over the six CMU
+    one) on ``tracking_coordinates``; 0 = none. Default 3e3 (leave-one-out over the six CMU
     trials, ``docs/double_support.md``)."""
     tracking_coordinates: str = field(
         default='psi,alpha1',
         metadata=_key('mpc.double_support.tracking_coordinates'))
     """Comma-separated names from ``gait_contract.joints.COORDINATES``."""
+    swing_tracking_weight: float = field(
+        default=1e3, metadata=_key('mpc.double_support.swing_tracking_weight'))
+    """Weight (>= 0, per s and rad^2) of tracking the reference on the swing thigh
+    ``alpha2`` (overrides ``tracking_weight`` there); 0 = as ``tracking_coordinates``.
+    Default 1e3, with ``swing_fraction`` 0.75 (leave-one-out, ``docs/double_support.md``)."""
+    swing_fraction: float = field(
+        default=0.75, metadata=_key('mpc.double_support.swing_fraction'))
+    """``boundary_reference``'s ``swing_fraction`` (0 < f <= 1): the swing thigh's reference
+    reaches its landing angle at this fraction of the step, default 0.75 (leave-one-out; peak
+    hip flexion comes at about 85 % of the gait cycle = 70 % of the step, Perry & Burnfield
+    2010)."""
+    clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
+    """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
+    ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out)."""
+    toe_off_lead_s: float = field(
+        default=TOE_OFF_LEAD_S, metadata=_key('mpc.double_support.toe_off_lead_s'))
+    """The toe contact ends this long (s, >= 0) before each plan's ``t_toe_off_s`` (not
+    before the step start): the toe is nearly unloaded at the end of pre-swing. Default 0.06
+    (leave-one-out); the plant's ``DoubleSupportPlant(toe_off_lead_s=...)`` must be the
+    same (the plant node reads the same key)."""
 
     PARAMETERS: ClassVar[dict[str, Any]]
 
@@ -159,10 +188,13 @@ class DoubleSupportSettings:
             raise ConfigError(key['tracking_coordinates'], self.tracking_coordinates,
                               'names from ' + ', '.join(COORDINATES))
         for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
-                     'toe_reach', 'tracking_weight'):
+                     'toe_reach', 'tracking_weight', 'swing_tracking_weight', 'clearance_m',
+                     'toe_off_lead_s'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
+        if not (math.isfinite(self.swing_fraction) and 0.0 < self.swing_fraction <= 1.0):
+            raise ConfigError(key['swing_fraction'], self.swing_fraction, 'a number in (0, 1]')
 
     @property
     def tracking_mask(self) -> NDArray[np.float64]:
@@ -172,6 +204,14 @@ class DoubleSupportSettings:
             if n.strip():
                 mask[COORDINATES.index(n.strip())] = 1.0
         return mask
+
+    @property
+    def tracking_weights(self) -> NDArray[np.float64]:
+        """(5,) tracking weight per coordinate (per s and rad^2)."""
+        w = self.tracking_weight * self.tracking_mask
+        if self.swing_tracking_weight > 0:
+            w[COORDINATES.index('alpha2')] = self.swing_tracking_weight
+        return w
 
     def foot(self, height_m: float) -> FootGeometry:
         """The foot of a subject of ``height_m`` (m) with these overrides."""
@@ -191,6 +231,7 @@ class DoubleSupportSettings:
 
 
 DoubleSupportSettings.PARAMETERS = parameters_of(DoubleSupportSettings)
+
 
 
 # ------------------------------------------------------------------------------------------
@@ -218,58 +259,6 @@ def phase_target(plan: StepPlan, next_plan: StepPlan | None, mode: str = 'next_s
     return dataclasses.replace(plan, dzT=relabel(np.asarray(next_plan.dz0, dtype=float)))
 
 
-LANDINGS: tuple[str, ...] = ('impact', 'braced', 'thigh', 'fd')
-"""How ``landing_plans`` makes the captured heel strikes consistent with double support:
-``'impact'`` (rigid landing impact of the captured state), ``'braced'`` (the same with the
-landing knee braced: it keeps its captured flexion rate through the impact), ``'thigh'``
-(the landing thigh keeps its captured rate, the knee gives) or ``'fd'`` (the captured
-finite-difference rates projected onto the contacts in the kinetic-energy metric)."""
-
-
-def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
-                  fd_stance_rates: NDArray[np.float64], ds: DoubleSupportModel,
-                  mode: str = 'braced') -> tuple[StepPlan, ...]:
-    """Plans whose boundary rates are the captured heel strikes after a rigid landing impact.
-
-    At each captured heel strike (a step's start, and its end = the next step's start) the
-    pre-impact state is the capture itself in the free-hip form: the hip velocity and every
-    segment's finite-difference rate (the landing ankle still moving, as Zeni's heel strike
-    finds it). ``gait_model.double_support.contact_impact`` then stops the landing ankle and
-    keeps the trailing foot on its toe, which gives a state consistent with both contacts of
-    double support. ``dz0`` is that state, ``dzT`` the one at the end (in this step's labels).
-    Only boundary values are used (predictive-honest).
-
-    Args:
-        plans: the step plans (``gait_mocap.steps.plan_steps``).
-        hip_velocity: (k, 2, 2) capture hip velocity at (start, end) of each step (m/s).
-        fd_stance_rates: (k, 2, 2) finite-difference stance rates ``(dalpha1, dbeta1)`` at
-            (start, end) (rad/s) that the plans' pinned-foot rates replaced.
-        ds: the double-support model.
-        mode: one of ``LANDINGS`` (default ``'braced'``).
-    """
-    from gait_model.double_support import contact_impact
-
-    if mode not in LANDINGS:
-        raise ValueError(f'landing mode {mode!r}: expected one of {LANDINGS}')
-
-    def consistent(z: NDArray, dz_fd: NDArray, v_hip: NDArray) -> NDArray[np.float64]:
-        if mode == 'fd':
-            return ds.project_velocity(z, dz_fd, ds.toe_point(z))
-        return contact_impact(ds, z, np.concatenate([v_hip, dz_fd]),
-                              lock_knee=mode == 'braced', lock_thigh=mode == 'thigh').dz
-
-    out = []
-    for k, plan in enumerate(plans):
-        fd0 = np.array(plan.dz0, dtype=float)
-        fd0[[1, 3]] = fd_stance_rates[k, 0]
-        dz0 = consistent(np.asarray(plan.z0), fd0, hip_velocity[k, 0])
-        fdT = np.array(plan.dzT, dtype=float)
-        fdT[[1, 3]] = fd_stance_rates[k, 1]
-        after = consistent(relabel(np.asarray(plan.zT)), relabel(fdT), hip_velocity[k, 1])
-        out.append(dataclasses.replace(plan, dz0=dz0, dzT=relabel(after)))
-    return tuple(out)
-
-
 def captured_boundary_plans(plans: Sequence[StepPlan],
                             fd_stance_rates: NDArray[np.float64]) -> tuple[StepPlan, ...]:
     """``plans`` with the captured finite-difference stance rates at both ends.
@@ -287,28 +276,45 @@ def captured_boundary_plans(plans: Sequence[StepPlan],
         out.append(dataclasses.replace(plan, dz0=dz0, dzT=dzT))
     return tuple(out)
 
-
-def boundary_reference(plans: Sequence[StepPlan]
+def boundary_reference(plans: Sequence[StepPlan],
+                       swing_fraction: float = 1.0
                        ) -> Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]:
     """A ``ReferenceFn``: per step, the cubic Hermite between its boundary states.
 
     Step ``plan.index`` of ``plans`` gives ``(z0, dz0)`` and ``(zT, dzT)``; the curve runs
     over the active plan's ``[t_start_s, t_end_s]`` (so quantised plans work) and is held
     constant outside. Only boundary values are used (predictive-honest).
+
+    ``swing_fraction`` (0 < f <= 1, default 1; the nodes use
+    ``DoubleSupportSettings.swing_fraction``) compresses the swing thigh's (``alpha2``)
+    Hermite into the first ``f`` of the step (same boundary states), then holds ``zT``: the
+    thigh reaches its landing angle in terminal swing, before the heel strike. ``f = 1`` is
+    the plain Hermite on every coordinate.
     """
+    if not (0.0 < swing_fraction <= 1.0):
+        raise ValueError(f'swing_fraction {swing_fraction}: expected 0 < f <= 1')
     by_index = {p.index: p for p in plans}
 
-    def ref(times_s: NDArray[np.float64], plan: StepPlan) -> NDArray[np.float64]:
-        b = by_index.get(plan.index, plan)
-        T = max(plan.t_end_s - plan.t_start_s, 1e-9)
-        s = np.clip((np.asarray(times_s, dtype=float) - plan.t_start_s) / T, 0.0, 1.0)[:, None]
-        z0, zT = np.asarray(b.z0, dtype=float), np.asarray(b.zT, dtype=float)
-        m0, m1 = T * np.asarray(b.dz0, dtype=float), T * np.asarray(b.dzT, dtype=float)
+    def hermite(s: NDArray, T: float, z0: NDArray, dz0: NDArray, zT: NDArray,
+                dzT: NDArray) -> NDArray:
+        m0, m1 = T * dz0, T * dzT
         h00 = 2 * s**3 - 3 * s**2 + 1
         h10 = s**3 - 2 * s**2 + s
         h01 = -2 * s**3 + 3 * s**2
         h11 = s**3 - s**2
         return h00 * z0 + h10 * m0 + h01 * zT + h11 * m1
+
+    def ref(times_s: NDArray[np.float64], plan: StepPlan) -> NDArray[np.float64]:
+        b = by_index.get(plan.index, plan)
+        T = max(plan.t_end_s - plan.t_start_s, 1e-9)
+        u = (np.asarray(times_s, dtype=float) - plan.t_start_s) / T
+        z0, zT = np.asarray(b.z0, dtype=float), np.asarray(b.zT, dtype=float)
+        dz0, dzT = np.asarray(b.dz0, dtype=float), np.asarray(b.dzT, dtype=float)
+        out = hermite(np.clip(u, 0.0, 1.0)[:, None], T, z0, dz0, zT, dzT)
+        if swing_fraction < 1.0:
+            s2 = np.clip(u / swing_fraction, 0.0, 1.0)
+            out[:, 2] = hermite(s2, swing_fraction * T, z0[2], dz0[2], zT[2], dzT[2])
+        return out
 
     return ref
 
@@ -703,6 +709,10 @@ class DoubleSupportMpc:
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != STATE_DIM or not np.all(np.isfinite(x)):
             raise ValueError('state must be 10 finite values [z, dz]')
+        lead = self.ds_settings.toe_off_lead_s
+        if lead > 0:
+            plan = dataclasses.replace(
+                plan, t_toe_off_s=max(plan.t_start_s, plan.t_toe_off_s - lead))
         if plan.index != self._step:
             self._new_step(x, plan)
         remaining = plan.t_end_s - t_s
@@ -720,9 +730,10 @@ class DoubleSupportMpc:
         mask = np.zeros(_NZ)
         ref = np.zeros((_NZ, n))
         w_track = 0.0
-        if self.reference is not None and self.ds_settings.tracking_weight > 0:
-            w_track = self.ds_settings.tracking_weight
-            mask = self.ds_settings.tracking_mask
+        w_coord = self.ds_settings.tracking_weights
+        if self.reference is not None and w_coord.max() > 0:
+            w_track = float(w_coord.max())
+            mask = np.sqrt(w_coord / w_track)
             ref = np.asarray(self.reference(t_s + tau, plan), dtype=float).T
         weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle, s.w_terminal_rate,
                             w_track, self.ds_settings.regularisation])
@@ -823,7 +834,8 @@ class DoubleSupportMpc:
         yT = min(0.0, y_T) - s.ground_tolerance_m
         span = max(plan.t_end_s - t_off, 1e-9)
         frac = (t_s + tau - t_off) / span
-        low = clearance_profile(frac, y0=y0, yT=yT, height_m=s.clearance_m,
+        low = clearance_profile(frac, y0=y0, yT=yT,
+                                height_m=self.ds_settings.clearance_m or s.clearance_m,
                                 start=s.clearance_start, end=s.clearance_end)
         low = np.where(np.asarray(delta) > 0.5, heel, low)
         y_now = float(self._f_sw(x[:_NZ])[1])
@@ -988,7 +1000,8 @@ def simulate_phases(
         mpc = DoubleSupportMpc(model, mpc_settings, ds_settings, reference=reference)
     mpc.reset()
     plant = DoubleSupportPlant(model, plant_settings or PlantSettings(),
-                               foot=mpc.ds.foot)
+                               foot=mpc.ds.foot,
+                               toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
     plant.reset(qplans[0])
     times, stances, states, torques, efforts, phases = [], [], [], [], [], []
     results: list[SolveResult] = []

@@ -17,7 +17,11 @@ Command line (one process, sequential)::
 ``--set`` keys: ``mpc.<MpcSettings field>``, ``ds.<DoubleSupportSettings field>``,
 ``plant.<PlantSettings field>``, ``landing=<LANDINGS entry or none>``,
 ``reference=fd|plan|landing`` (the boundary states of ``boundary_reference``: the
-captured finite-difference rates, H2's plans, or the landing plans).
+captured finite-difference rates, H2's plans, or the landing plans),
+``swing_fraction=F`` (``boundary_reference``'s, default
+``DoubleSupportSettings.swing_fraction``). The double-support runs start from the
+``DoubleSupportSettings`` defaults (toe tip, toe-off lead, weights, clearance, chosen by
+leave-one-out over the six CMU trials); ``ds.<field>`` overrides them.
 """
 
 from __future__ import annotations
@@ -35,11 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ['RECOMMENDED_TOE_REACH', 'TrialScore', 'main', 'run_trial', 'trial_setup']
-
-RECOMMENDED_TOE_REACH = 0.77
-"""Toe contact (foot lengths) of the double-support runs here: the toe tip, measured better
-than the settings' default (the ball, 0.5) with the boundary reference."""
+__all__ = ['TrialScore', 'main', 'run_trial', 'trial_setup']
 
 
 @dataclass(frozen=True)
@@ -125,8 +125,7 @@ def run_trial(mocap_file: str | Path, mode: str, overrides: Mapping[str, Any] | 
                             'tension_samples': 0, 'heel_samples': 0,
                             'swing_penetration': res.penetration.samples}
     elif mode == 'ds':
-        dss = dataclasses.replace(DoubleSupportSettings(), **{'toe_reach': RECOMMENDED_TOE_REACH,
-                                                             **ds_kv})
+        dss = dataclasses.replace(DoubleSupportSettings(), **ds_kv)
         mpc = DoubleSupportMpc(model, settings, dss)
         landing = str(kv.get('landing', 'braced'))
         plans = (schedule.plans if landing == 'none' else
@@ -136,7 +135,8 @@ def run_trial(mocap_file: str | Path, mode: str, overrides: Mapping[str, Any] | 
         ref_plans = {'fd': lambda: captured_boundary_plans(schedule.plans,
                                                            schedule.fd_stance_rates),
                      'plan': lambda: schedule.plans, 'landing': lambda: plans}[ref_kind]()
-        mpc.reference = boundary_reference(ref_plans)
+        mpc.reference = boundary_reference(
+            ref_plans, swing_fraction=float(kv.get('swing_fraction', dss.swing_fraction)))
         out = simulate_phases(plans, model, settings, plant, ds_settings=dss, mpc=mpc)
         loop = out.loop
         extra = {'min_toe_fy': float(out.toe_force[:, 1].min()) if len(out.toe_force) else

@@ -288,10 +288,10 @@ class EndpointMpc:
         sol: dict[str, Any] | None = None
         torques: NDArray[np.float64] | None = None
         iterations = 0
-        # Real-time iteration on every control step of a step but its first (which starts
-        # from the presolve or the previous step and may need many iterations).
-        use_rti = (self._rti is not None and not new_step and self._prev is not None
-                   and s.warm_start != 'none')
+        # Real-time iteration on every control step that has a plan to start from: the
+        # previous solution, or at a step's first control step its presolve (``prepare``);
+        # the full solver only without one (or as the fallback).
+        use_rti = self._rti is not None and self._prev is not None and s.warm_start != 'none'
         if use_rti:
             a_init = self._shifted_accelerations(self._prev, t_s, tau, h)
             sol, torques, iterations, status_text = self._solve_rti(a_init, p, lbg, ubg)

@@ -38,13 +38,14 @@ from gait_mpc._params import flatten, parameters_of, values_from
 __all__ = ['MODES', 'MpcSettings', 'SOLVERS', 'WARM_STARTS']
 
 SOLVERS: tuple[str, ...] = ('rti', 'fatrop', 'ipopt', 'sqp_rti')
-"""``rti`` (default): real-time iteration, one Gauss-Newton SQP step per control step on the
-condensed problem (``gait_mpc.rti``), FATROP for the presolve, the first solve of each step
-and as the fallback. ``fatrop``: structure-exploiting interior point (Riccati recursion over
-the stages), solved to ``tol`` at every control step. ``ipopt``: general interior point with
-MUMPS. ``sqp_rti``: one SQP
-iteration per control step (CasADi ``sqpmethod`` + ``qrqp``); kept for experiments,
-measured slower and less reliable on this problem (docs/tuning.md)."""
+"""``rti`` (default): real-time iteration, Gauss-Newton SQP steps (at most
+``rti_max_steps``) on the condensed problem (``gait_mpc.rti``) from the previous solution
+or the step's presolve; FATROP for the presolve, for a step without one and as the
+fallback. ``fatrop``: structure-exploiting interior point (Riccati recursion over the
+stages), solved to ``tol`` at every control step. ``ipopt``: general interior point with
+MUMPS. ``sqp_rti``: one SQP iteration per control step (CasADi ``sqpmethod`` + ``qrqp``);
+kept for experiments, measured slower and less reliable on this problem
+(docs/tuning.md)."""
 
 WARM_STARTS: tuple[str, ...] = ('primal', 'primal_dual', 'none')
 """How a solve is initialised from the previous one (see ``MpcSettings.warm_start``)."""
@@ -74,10 +75,11 @@ class MpcSettings:
     """Intervals of the shrinking horizon (>= 1), default 12. The first interval is one
     control period; the others share the rest of the step evenly (time-scaled grid), so
     the problem keeps its size while the horizon shrinks to the end of the step."""
-    rti_max_steps: int = field(default=2, metadata=_key('mpc.rti.max_steps'))
-    """``solver='rti'``: Gauss-Newton steps per control step at most (>= 1), default 2; the
-    first step is always taken, a second only when the first leaves a constraint violated
-    by more than 1e-4; if the check still fails, the full solver (FATROP) runs."""
+    rti_max_steps: int = field(default=4, metadata=_key('mpc.rti.max_steps'))
+    """``solver='rti'``: Gauss-Newton steps per control step at most (>= 1), default 4; the
+    first step is always taken, another only while a constraint is violated by more than
+    1e-4; if the check still fails, the full solver (FATROP) runs. With 2, 1-5 fallbacks per
+    six-trial run set the p99; with 4 none (docs/tuning.md, "Speed")."""
     max_iter: int = field(default=100, metadata=_key('mpc.max_iter'))
     """Solver iteration limit per solve (>= 1), default 100 (``sqp_rti`` always does 1)."""
     tol: float = field(default=1e-4, metadata=_key('mpc.tol'))

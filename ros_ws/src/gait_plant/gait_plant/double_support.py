@@ -93,6 +93,9 @@ class DoubleSupportPlant(Plant):
         baumgarte_hz: constraint stabilisation rate ``omega`` (1/s), >= 0.
         brace_knee: with ``impact='impact'`` the landing knee is braced through the impact
             (``gait_model.double_support.contact_impact``), as ``landing_plans`` assumes.
+        toe_off_lead_s: the toe is released this long (s, >= 0) before each plan's
+            ``t_toe_off_s`` (not before the step start); default 0. The double-support MPC's
+            ``mpc.double_support.toe_off_lead_s`` must be the same.
 
     Attributes:
         ds: the double-support model.
@@ -105,8 +108,12 @@ class DoubleSupportPlant(Plant):
 
     def __init__(self, model: Any, settings: PlantSettings | None = None, *,
                  foot: FootGeometry | None = None,
-                 baumgarte_hz: float = DEFAULT_BAUMGARTE_HZ, brace_knee: bool = True) -> None:
+                 baumgarte_hz: float = DEFAULT_BAUMGARTE_HZ, brace_knee: bool = True,
+                 toe_off_lead_s: float = 0.0) -> None:
         super().__init__(model, settings)
+        if not (math.isfinite(toe_off_lead_s) and toe_off_lead_s >= 0):
+            raise ValueError(f'toe_off_lead_s {toe_off_lead_s}: expected a finite number >= 0')
+        self.toe_off_lead_s = float(toe_off_lead_s)
         if not (math.isfinite(baumgarte_hz) and baumgarte_hz >= 0):
             raise ValueError(f'baumgarte_hz {baumgarte_hz}: expected a finite number >= 0')
         self.ds: DoubleSupportModel = build_double_support(model, foot)
@@ -155,10 +162,16 @@ class DoubleSupportPlant(Plant):
         if self.t_toe_off_s <= self.t_s + _EPS_S:
             self.phase = Phase.SINGLE
 
+    def _toe_off(self, plan: StepPlan) -> float:
+        """The plan's toe off with ``toe_off_lead_s`` (s), not before the step start."""
+        if self.toe_off_lead_s <= 0:
+            return float(plan.t_toe_off_s)
+        return max(float(plan.t_start_s), float(plan.t_toe_off_s) - self.toe_off_lead_s)
+
     def _begin_double_support(self, plan: StepPlan | None) -> None:
         self.heel_floor_m = self.ds.heel_floor(self.x[:_NZ], self.toe)
         self.phase = Phase.DOUBLE
-        self.set_toe_off(plan.t_toe_off_s if plan is not None else -math.inf)
+        self.set_toe_off(self._toe_off(plan) if plan is not None else -math.inf)
 
     def change_stance(self, new_stance: Stance, plan: StepPlan | None = None) -> None:
         """Heel strike of the swing foot: swap legs and start the new step's double support.
@@ -175,7 +188,7 @@ class DoubleSupportPlant(Plant):
         z, dz = self.x[:_NZ], self.x[_NZ:]
         swing = self.stance_ankle + np.asarray(self.model.f_swing_ankle(z)).reshape(2)
         self.landing_heights_m.append(float(swing[1]))
-        double = plan is None or plan.t_toe_off_s > self.t_s + _EPS_S
+        double = plan is None or self._toe_off(plan) > self.t_s + _EPS_S
         hs = heel_strike(self.ds, z, dz, mode=self.settings.impact, double_support=double,
                          lock_knee=self.brace_knee)
         self.log.heel_strikes.append(hs)

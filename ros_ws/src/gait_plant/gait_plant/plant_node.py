@@ -33,6 +33,7 @@ from typing import Any, ClassVar
 
 import numpy as np
 
+from gait_contract.errors import ConfigError
 from gait_contract.joints import SEGMENTS, TORQUES, inputs_from_torques
 from gait_contract.layouts import TORQUE_COMMAND
 from gait_contract.node_api import NodeContext
@@ -59,18 +60,16 @@ from gait_contract.topics import (
     STEP_PLAN,
 )
 from gait_model.config import ModelConfig
-from gait_model.double_support import FootGeometry
+from gait_model.double_support import FOOT_PARAMETERS, TOE_OFF_LEAD_S, foot_geometry
 from gait_plant.double_support import DoubleSupportPlant
 from gait_plant.plant import Plant, PlantSettings
 
-__all__ = ['DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M', 'PlantNode', 'foot_geometry',
-           'stick_figure']
+__all__ = ['DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M', 'TOE_OFF_LEAD_KEY', 'PlantNode',
+           'foot_geometry', 'stick_figure']
 
-FOOT_PARAMETERS: dict[str, Any] = {
-    'model.foot_length_m': 0.0, 'model.toe_reach_fraction': 0.5, 'model.ankle_height_m': 0.0,
-}
-"""The trailing foot of double support (the keys and defaults of
-``gait_mpc.double_support.DoubleSupportSettings``; 0 = from the subject's height)."""
+TOE_OFF_LEAD_KEY = 'mpc.double_support.toe_off_lead_s'
+"""The MPC's key (``DoubleSupportSettings.toe_off_lead_s``), read by the plant too: the toe
+contact ends this long (s) before each plan's toe off, in the plant as in the MPC's model."""
 
 DS_DIAGNOSTICS: tuple[str, ...] = (
     'phase', 'toe_fy_min_n', 'stance_ry_min_n', 'tension_samples', 'heel_samples',
@@ -81,16 +80,6 @@ stance-ankle vertical ground reaction over the last interval (N; ``nan`` without
 double-support sample), the running counts of internal steps with the toe pulling, the heel
 or the swing ankle below the ground, and the largest closed-chain residual (m)."""
 
-
-def foot_geometry(get: Any, height_m: float) -> FootGeometry:
-    """The trailing foot from the ``FOOT_PARAMETERS`` read with ``get(name)`` (m).
-
-    The rule of ``DoubleSupportSettings.foot``: a length or height of 0 is taken from
-    ``FootGeometry.from_height(height_m, toe_reach_fraction)``.
-    """
-    default = FootGeometry.from_height(height_m, float(get('model.toe_reach_fraction')))
-    return FootGeometry(float(get('model.foot_length_m')) or default.length_m,
-                        float(get('model.ankle_height_m')) or default.ankle_height_m)
 
 LEG_OFFSET_M = 0.1
 """Lateral offset of each leg's drawing from the midline (m)."""
@@ -142,7 +131,8 @@ class PlantNode:
     NAME: ClassVar[str] = 'plant'
     PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS,
                                                **PlantSettings.PARAMETERS,
-                                               'phases': PHASES[0], **FOOT_PARAMETERS}
+                                               'phases': PHASES[0], **FOOT_PARAMETERS,
+                                               TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S}
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
@@ -154,7 +144,11 @@ class PlantNode:
         self._pub_diag = None
         if self.phases == DOUBLE_SUPPORT:
             foot = foot_geometry(ctx.parameter, model.params.height_m)
-            self.plant = DoubleSupportPlant(model, self.settings, foot=foot)
+            lead = float(ctx.parameter(TOE_OFF_LEAD_KEY))
+            if not (math.isfinite(lead) and lead >= 0.0):
+                raise ConfigError(TOE_OFF_LEAD_KEY, lead, 'a finite number >= 0')
+            self.plant = DoubleSupportPlant(model, self.settings, foot=foot,
+                                            toe_off_lead_s=lead)
             self._pub_diag = ctx.create_publisher(DIAGNOSTICS)
         else:
             self.plant = Plant(model, self.settings)

@@ -236,7 +236,22 @@ def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
         listed = ', '.join(f'{node}.phases={v!r}' for node, v in sorted(values.items()))
         raise GaitInputError(f'the nodes disagree on the phase mode ({listed}); set it once, '
                              'e.g. in a "/**" section or with --phases')
-    return check_phases(modes.pop()) if modes else SEED_PHASES
+    phases = check_phases(modes.pop()) if modes else SEED_PHASES
+    if phases == DOUBLE_SUPPORT:
+        for key in SHARED_DOUBLE_SUPPORT_KEYS:
+            seen = {node: p[key] for node, p in effective.items() if key in p}
+            if len({float(v) for v in seen.values()}) > 1:
+                listed = ', '.join(f'{node}: {v!r}' for node, v in sorted(seen.items()))
+                raise GaitInputError(f'the nodes disagree on {key} ({listed}); set it once, '
+                                     'e.g. in a "/**" section')
+    return phases
+
+
+SHARED_DOUBLE_SUPPORT_KEYS: tuple[str, ...] = (
+    'model.foot_length_m', 'model.toe_reach_fraction', 'model.ankle_height_m',
+    'mpc.double_support.toe_off_lead_s')
+"""Parameters several nodes read in double-support mode (the trailing foot, the end of its
+toe contact): the playback's landing plans, the MPC's model and the plant must agree."""
 
 
 def _effective_parameters(
