@@ -121,7 +121,9 @@ def test_speed_variants_rti_and_fatrop_select_their_solver():
 
     model = ModelConfig().build()
     base = MpcSettings(knots=4, jit=False)
-    assert 'rti' in bench.VARIANTS and 'rti' in bench.BenchConfig().variants
+    # rti is the default configuration, fatrop its converged counterpart in the stage
+    assert MpcSettings().solver == 'rti' and 'rti' in bench.VARIANTS
+    assert {'default', 'fatrop'} <= set(bench.BenchConfig().variants)
     rti = bench._variant_mpc('rti', model, base)
     assert rti.settings.solver == 'rti' and rti._rti is not None
     fat = bench._variant_mpc('fatrop_tol_1e-3', model, base.replace(solver='rti'))

@@ -329,11 +329,18 @@ def _pipeline_run(trial: Path | None, config: BenchConfig, rate_hz: float,
 
 # --------------------------------------------------------------------------- stages 2-3
 def _closed_loop_instances(problem: _Problem, settings: Any) -> tuple[Any, list[Any], Any]:
-    """A closed loop of ours that records every NLP; returns ``(mpc, instances, result)``."""
+    """A closed loop of ours that records every NLP; returns ``(mpc, instances, result)``.
+
+    With ``solver='rti'`` a control step takes Gauss-Newton steps instead of an NLP solve, so
+    the loop runs the same NLP with FATROP to convergence (``ours`` of the side-by-side table):
+    every control step then has a converged NLP the baselines solve too.
+    """
     from gait_mpc.baselines import record_instances
     from gait_mpc.closed_loop import simulate
     from gait_mpc.endpoint_mpc import EndpointMpc
 
+    if settings.solver == 'rti':
+        settings = settings.replace(solver='fatrop')
     mpc = EndpointMpc(problem.model, settings)
     with record_instances(mpc) as rec:
         res = simulate(problem.plans, problem.model, settings, mpc=mpc)
@@ -589,7 +596,9 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
                 for name in names if name != 'casadi_ipopt'}
             result['agreement']['note'] = (
                 'max |torque difference| (N·m) against plain CasADi + IPOPT (tol 1e-8) over '
-                f'{table["samples"]} NLPs; ours runs FATROP at tol {settings.tol:g}')
+                f'{table["samples"]} NLPs recorded along FATROP closed loops of the default '
+                f'NLP; ours runs FATROP at tol {settings.tol:g} (with mpc.solver=rti the MPC '
+                'itself takes Gauss-Newton steps per control step: mpc_solve_ms)')
             result['max_abs_torque_diff_nm'] = ours.get(
                 'agreement_vs_casadi_ipopt', {}).get('plan_torque_max_abs_nm', math.nan)
         horizon = []
@@ -652,15 +661,21 @@ def _rate_point(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
 
 
 def _horizon_point(problem: _Problem, config: BenchConfig, knots: int) -> dict[str, Any]:
+    from gait_mpc.endpoint_mpc import EndpointMpc
+
     settings = _settings(config, knots=knots, jit=False)
-    mpc, instances, res = _closed_loop_instances(problem, settings)
-    solved = [r for r in res.results if r.horizon > 0]
+    res, times, _, iterations = _closed_loop(problem, EndpointMpc(problem.model, settings))
     point: dict[str, Any] = {
-        'knots': knots, 'jit': False,
-        'solve_ms': _summary([1e3 * r.solve_time_s for r in solved]),
-        'iterations_p50': float(np.median([r.iterations for r in solved])),
-        'failures': res.failures, 'solves': len(solved),
+        'knots': knots, 'jit': False, 'solver': settings.solver,
+        'solve_ms': _summary(times),
+        'iterations_p50': float(np.median(iterations)),
+        'failures': res.failures, 'solves': len(times),
     }
+    # the NLPs the baselines replay (and, with rti, the converged FATROP loop's own times)
+    mpc, instances, fres = _closed_loop_instances(problem, settings)
+    if fres is not res and settings.solver == 'rti':
+        point['fatrop_solve_ms'] = _summary([1e3 * r.solve_time_s for r in fres.results
+                                             if r.horizon > 0])
     if config.scaling_samples > 0 and config.scaling_baselines:
         names = ['ours'] + [n for n in config.scaling_baselines
                             if n != 'do_mpc' or _version('do-mpc')]
@@ -763,15 +778,17 @@ def markdown_tables(result: Mapping[str, Any]) -> str:
             lines.append(f'| {name} | {_f(e["solve_ms_p50"])} | {_f(e["ratio"], 1)} | '
                          f'{_f(e["step_ms_p50"])} | {_f(e["iterations_p50"], 0)} | {diff} |')
     lines += ['', '| knots N | solve p50 (ms) | p99 | max | iterations p50 | failures | '
-              'CasADi+IPOPT p50 (ms) | ratio | do-mpc p50 (ms) | ratio |',
-              '|---|---|---|---|---|---|---|---|---|---|']
+              'FATROP p50 (ms) | CasADi+IPOPT p50 (ms) | ratio | do-mpc p50 (ms) | ratio |',
+              '|---|---|---|---|---|---|---|---|---|---|---|']
     for p in result.get('scaling', {}).get('horizon', []):
         b = p.get('baselines', {})
         tb, dm = b.get('casadi_ipopt', {}), b.get('do_mpc', {})
+        fat = p.get('fatrop_solve_ms', {}).get('p50', p['solve_ms']['p50'])
         lines.append(f'| {p["knots"]} | {_f(p["solve_ms"]["p50"])} | {_f(p["solve_ms"]["p99"])}'
                      f' | {_f(p["solve_ms"]["max"])} | {_f(p["iterations_p50"], 0)} | '
-                     f'{p["failures"]} | {_f(tb.get("solve_ms_p50"))} | {_f(tb.get("ratio"), 0)} | '
-                     f'{_f(dm.get("solve_ms_p50"))} | {_f(dm.get("ratio"), 0)} |')
+                     f'{p["failures"]} | {_f(fat)} | {_f(tb.get("solve_ms_p50"))} | '
+                     f'{_f(tb.get("ratio"), 0)} | {_f(dm.get("solve_ms_p50"))} | '
+                     f'{_f(dm.get("ratio"), 0)} |')
     lines += ['', '| rate (Hz) | deadline (ms) | solve p50 (ms) | p99 | max | misses / solves '
               '| real-time factor (min) |', '|---|---|---|---|---|---|---|']
     for p in result.get('scaling', {}).get('rate', []):
