@@ -823,18 +823,22 @@ def plot_scaling(result: Mapping[str, Any], path: Path) -> Path:
     hz = scaling.get('horizon', [])
     if hz:
         n = [p['knots'] for p in hz]
-        for key, label, style in (('p50', 'ours p50', 'o-'), ('p99', 'ours p99', 's--')):
-            ax1.plot(n, [p['solve_ms'][key] for p in hz], style, label=label)
+        solver = hz[0].get('solver', 'ours')
+        for key, style in (('p50', 'o-'), ('p99', 's--')):
+            ax1.plot(n, [p['solve_ms'][key] for p in hz], style, label=f'ours ({solver}) {key}')
+        fat = [(p['knots'], p['fatrop_solve_ms']['p50']) for p in hz if 'fatrop_solve_ms' in p]
+        if fat:
+            ax1.plot(*zip(*fat, strict=True), 'd-.', label='ours (fatrop, converged) p50')
         for base, style in (('casadi_ipopt', 'v:'), ('do_mpc', '^:')):
             pts = [(p['knots'], p['baselines'][base]['solve_ms_p50']) for p in hz
                    if base in p.get('baselines', {})]
             if pts:
                 ax1.plot(*zip(*pts, strict=True), style, label=f'{base} p50')
-        head = result.get('closed_loop_solve_ms')
+        head = result.get('mpc_solve_ms')
         knots_default = result.get('configuration', {}).get('mpc', {}).get('knots')
         if head and knots_default:
             ax1.plot([knots_default], [head['p50']], 'k*', markersize=11,
-                     label='ours p50, default (JIT)')
+                     label='ours p50, default (JIT, 100 Hz pipeline)')
         ax1.set_xscale('log')
         ax1.set_yscale('log')
         ax1.set_xlabel('horizon intervals N')
