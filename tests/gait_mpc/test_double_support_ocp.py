@@ -119,7 +119,7 @@ def test_boundary_reference_joins_the_boundary_states() -> None:
     z0, zT, dz0, dzT = (rng.uniform(-1, 1, 5) for _ in range(4))
     plan = StepPlan(index=3, stance=Stance.RIGHT, t_start_s=0.4, duration_s=0.5,
                     t_toe_off_s=0.55, z0=z0, zT=zT, dz0=dz0, dzT=dzT)
-    ref = boundary_reference([plan], swing_fraction=1.0)
+    ref = boundary_reference([plan], swing_fraction=1.0, stance_delay=0.0)
     eps = 1e-6
     t = np.array([0.4, 0.4 + eps, 0.9 - eps, 0.9])
     z = ref(t, plan)
@@ -141,8 +141,8 @@ def test_swing_fraction_compresses_only_the_swing_thigh() -> None:
     z0, zT, dz0, dzT = (rng.uniform(-1, 1, 5) for _ in range(4))
     plan = StepPlan(index=0, stance=Stance.LEFT, t_start_s=0.2, duration_s=0.5,
                     t_toe_off_s=0.3, z0=z0, zT=zT, dz0=dz0, dzT=dzT)
-    plain = boundary_reference([plan], swing_fraction=1.0)
-    ref = boundary_reference([plan], swing_fraction=0.6)
+    plain = boundary_reference([plan], swing_fraction=1.0, stance_delay=0.0)
+    ref = boundary_reference([plan], swing_fraction=0.6, stance_delay=0.0)
     t = np.linspace(0.2, 0.7, 41)
     others = [0, 1, 3, 4]
     assert np.allclose(ref(t, plan)[:, others], plain(t, plan)[:, others])
@@ -158,13 +158,44 @@ def test_swing_fraction_compresses_only_the_swing_thigh() -> None:
             boundary_reference([plan], swing_fraction=bad)
 
 
+def test_stance_delay_holds_only_the_stance_thigh() -> None:
+    rng = np.random.default_rng(11)
+    z0, zT, dz0, dzT = (rng.uniform(-1, 1, 5) for _ in range(4))
+    plan = StepPlan(index=0, stance=Stance.RIGHT, t_start_s=0.2, duration_s=0.5,
+                    t_toe_off_s=0.3, z0=z0, zT=zT, dz0=dz0, dzT=dzT)
+    plain = boundary_reference([plan], swing_fraction=0.75, stance_delay=0.0)
+    ref = boundary_reference([plan], swing_fraction=0.75, stance_delay=0.2)
+    t = np.linspace(0.2, 0.7, 41)
+    others = [0, 2, 3, 4]
+    assert np.allclose(ref(t, plan)[:, others], plain(t, plan)[:, others])
+    eps = 1e-6
+    t_on = 0.2 + 0.2 * 0.5                                # the stance thigh starts moving
+    a = ref(np.array([0.2, 0.25, t_on, t_on + eps, 0.7 - eps, 0.7]), plan)[:, 1]
+    assert a[0] == pytest.approx(z0[1]) and a[1] == pytest.approx(z0[1])    # held
+    assert a[2] == pytest.approx(z0[1]) and a[5] == pytest.approx(zT[1])
+    assert (a[3] - a[2]) / eps == pytest.approx(dz0[1], abs=1e-4)
+    assert (a[5] - a[4]) / eps == pytest.approx(dzT[1], abs=1e-4)
+    for bad in (-0.1, 1.0):
+        with pytest.raises(ValueError, match='stance_delay'):
+            boundary_reference([plan], stance_delay=bad)
+    with pytest.raises(ConfigError, match='stance_delay'):
+        DoubleSupportSettings(stance_delay=1.0)
+    w = DoubleSupportSettings(tracking_weight=3e3, trunk_tracking_weight=300.0).tracking_weights
+    assert w[0] == 300.0 and w[1] == 3e3
+    assert DoubleSupportSettings(trunk_tracking_weight=0.0).tracking_weights[0] == 3e3
+
+
 def test_swing_tracking_weight_and_clearance_settings() -> None:
     s = DoubleSupportSettings(tracking_weight=3000.0, tracking_coordinates='psi,alpha1',
-                              swing_tracking_weight=1000.0)
+                              swing_tracking_weight=1000.0, trunk_tracking_weight=0.0)
     assert np.allclose(s.tracking_weights, [3000, 3000, 1000, 0, 0])
-    off = DoubleSupportSettings(tracking_weight=3000.0, swing_tracking_weight=0.0)
+    off = DoubleSupportSettings(tracking_weight=3000.0, swing_tracking_weight=0.0,
+                                trunk_tracking_weight=0.0)
     assert np.allclose(off.tracking_weights, [3000, 3000, 0, 0, 0])
-    for name in ('swing_tracking_weight', 'clearance_m', 'toe_off_lead_s'):
+    untracked = DoubleSupportSettings(tracking_coordinates='alpha1', trunk_tracking_weight=300.0)
+    assert untracked.tracking_weights[0] == 0.0          # psi not tracked: stays off
+    for name in ('swing_tracking_weight', 'clearance_m', 'toe_off_lead_s',
+                 'trunk_tracking_weight'):
         with pytest.raises(ConfigError, match=name):
             DoubleSupportSettings(**{name: -1.0})
     for bad in (0.0, 1.5, float('nan')):

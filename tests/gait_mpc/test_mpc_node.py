@@ -152,7 +152,8 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
     q0, q1 = quantise_plans(plans, 100.0)
     # (default reference: the capture's boundary states with its finite-difference rates)
     reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates),
-                                   swing_fraction=n.ds_settings.swing_fraction)
+                                   swing_fraction=n.ds_settings.swing_fraction,
+                                   stance_delay=n.ds_settings.stance_delay)
     core = DoubleSupportMpc(cases.model(), MpcSettings(knots=6, jit=False),
                             reference=reference)
     res = core.solve(0.0, np.concatenate([first.z0, first.dz0]), phase_target(q0, q1))

@@ -284,9 +284,11 @@ def test_node_graph_agrees_with_simulate_phases(ds_run) -> None:
     for got, want in zip(run.plans, plans, strict=True):            # what the playback sent
         np.testing.assert_array_equal(got.to_array(), want.to_array())
     # the MPC node's default reference: the capture's boundary states (finite-difference rates)
-    # (the swing thigh's compressed to DoubleSupportSettings.swing_fraction)
+    # (the swing thigh's compressed and the stance thigh's delayed as DoubleSupportSettings say)
+    dss = DoubleSupportSettings()
     reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates),
-                                   swing_fraction=DoubleSupportSettings().swing_fraction)
+                                   swing_fraction=dss.swing_fraction,
+                                   stance_delay=dss.stance_delay)
     loop = simulate_phases(plans, model, MpcSettings(jit=False), reference=reference).loop
     np.testing.assert_allclose(run.plant.times_s, loop.times_s, atol=1e-9)
     # the two agree to 1e-8 rad for most of the walk; IPOPT may end one solve at a slightly

@@ -99,6 +99,8 @@ mpc:
         tracking_coordinates: psi,alpha1
         swing_tracking_weight: 1000.0
         swing_fraction: 0.75
+        stance_delay: 0.2
+        trunk_tracking_weight: 300.0
         clearance_m: 0.115
         toe_off_lead_s: 0.06
     mode: predictive

@@ -89,6 +89,7 @@ from gait_mpc.targets import terminal_target
 
 __all__ = [
     'LANDINGS',
+    'STANCE_DELAY',
     'TARGETS',
     'boundary_reference',
     'captured_boundary_plans',
@@ -112,6 +113,12 @@ _IPOPT_ACCEPTABLE = {'Solved_To_Acceptable_Level', 'Maximum_Iterations_Exceeded'
                      'Maximum_CpuTime_Exceeded', 'Maximum_WallTime_Exceeded',
                      'Search_Direction_Becomes_Too_Small'}
 _FEASIBILITY_TOL = 1e-4
+
+
+STANCE_DELAY: float = 0.2
+"""Default ``stance_delay`` of ``boundary_reference`` and ``DoubleSupportSettings``: the
+stance thigh's reference is held at its heel-strike angle for this fraction of the step
+(leave-one-out over the six CMU trials, ``docs/double_support.md``)."""
 
 
 def _key(name: str) -> dict[str, str]:
@@ -165,6 +172,16 @@ class DoubleSupportSettings:
     reaches its landing angle at this fraction of the step, default 0.75 (leave-one-out; peak
     hip flexion comes at about 85 % of the gait cycle = 70 % of the step, Perry & Burnfield
     2010)."""
+    stance_delay: float = field(
+        default=STANCE_DELAY, metadata=_key('mpc.double_support.stance_delay'))
+    """``boundary_reference``'s ``stance_delay`` (0 <= d < 1): the stance thigh's reference
+    stays at its heel-strike angle for this fraction of the step (loading response: the
+    captured stance foot still slides), default 0.2 (leave-one-out)."""
+    trunk_tracking_weight: float = field(
+        default=300.0, metadata=_key('mpc.double_support.trunk_tracking_weight'))
+    """Weight (>= 0, per s and rad^2) of tracking the reference on the trunk ``psi``
+    (overrides ``tracking_weight`` there if ``psi`` is tracked); 0 = ``tracking_weight``.
+    Default 300 (leave-one-out)."""
     clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
     """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
     ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out)."""
@@ -189,12 +206,14 @@ class DoubleSupportSettings:
                               'names from ' + ', '.join(COORDINATES))
         for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
                      'toe_reach', 'tracking_weight', 'swing_tracking_weight', 'clearance_m',
-                     'toe_off_lead_s'):
+                     'toe_off_lead_s', 'trunk_tracking_weight'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
         if not (math.isfinite(self.swing_fraction) and 0.0 < self.swing_fraction <= 1.0):
             raise ConfigError(key['swing_fraction'], self.swing_fraction, 'a number in (0, 1]')
+        if not (math.isfinite(self.stance_delay) and 0.0 <= self.stance_delay < 1.0):
+            raise ConfigError(key['stance_delay'], self.stance_delay, 'a number in [0, 1)')
 
     @property
     def tracking_mask(self) -> NDArray[np.float64]:
@@ -211,6 +230,9 @@ class DoubleSupportSettings:
         w = self.tracking_weight * self.tracking_mask
         if self.swing_tracking_weight > 0:
             w[COORDINATES.index('alpha2')] = self.swing_tracking_weight
+        i_psi = COORDINATES.index('psi')
+        if self.trunk_tracking_weight > 0 and w[i_psi] > 0:
+            w[i_psi] = self.trunk_tracking_weight
         return w
 
     def foot(self, height_m: float) -> FootGeometry:
@@ -277,7 +299,7 @@ def captured_boundary_plans(plans: Sequence[StepPlan],
     return tuple(out)
 
 def boundary_reference(plans: Sequence[StepPlan],
-                       swing_fraction: float = 1.0
+                       swing_fraction: float = 1.0, stance_delay: float = STANCE_DELAY
                        ) -> Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]:
     """A ``ReferenceFn``: per step, the cubic Hermite between its boundary states.
 
@@ -289,10 +311,18 @@ def boundary_reference(plans: Sequence[StepPlan],
     ``DoubleSupportSettings.swing_fraction``) compresses the swing thigh's (``alpha2``)
     Hermite into the first ``f`` of the step (same boundary states), then holds ``zT``: the
     thigh reaches its landing angle in terminal swing, before the heel strike. ``f = 1`` is
-    the plain Hermite on every coordinate.
+    the plain Hermite on the swing thigh.
+
+    ``stance_delay`` (0 <= d < 1, default ``STANCE_DELAY``; the nodes use
+    ``DoubleSupportSettings.stance_delay``) holds the stance thigh's (``alpha1``) reference at
+    ``z0`` for the first ``d`` of the step, then runs its Hermite (same boundary states) over
+    the rest: in loading response the captured stance thigh hardly moves. ``d = 0`` and
+    ``f = 1`` give the plain Hermite on every coordinate.
     """
     if not (0.0 < swing_fraction <= 1.0):
         raise ValueError(f'swing_fraction {swing_fraction}: expected 0 < f <= 1')
+    if not (0.0 <= stance_delay < 1.0):
+        raise ValueError(f'stance_delay {stance_delay}: expected 0 <= d < 1')
     by_index = {p.index: p for p in plans}
 
     def hermite(s: NDArray, T: float, z0: NDArray, dz0: NDArray, zT: NDArray,
@@ -314,6 +344,9 @@ def boundary_reference(plans: Sequence[StepPlan],
         if swing_fraction < 1.0:
             s2 = np.clip(u / swing_fraction, 0.0, 1.0)
             out[:, 2] = hermite(s2, swing_fraction * T, z0[2], dz0[2], zT[2], dzT[2])
+        if stance_delay > 0.0:
+            s1 = np.clip((u - stance_delay) / (1.0 - stance_delay), 0.0, 1.0)
+            out[:, 1] = hermite(s1, (1.0 - stance_delay) * T, z0[1], dz0[1], zT[1], dzT[1])
         return out
 
     return ref

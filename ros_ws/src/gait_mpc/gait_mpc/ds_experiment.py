@@ -22,6 +22,11 @@ captured finite-difference rates, H2's plans, or the landing plans),
 ``DoubleSupportSettings.swing_fraction``). The double-support runs start from the
 ``DoubleSupportSettings`` defaults (toe tip, toe-off lead, weights, clearance, chosen by
 leave-one-out over the six CMU trials); ``ds.<field>`` overrides them.
+Experiment-only keys (not settings fields, boundary values only): ``x.shin_weight``,
+``x.stance_shin_weight``, ``x.stance_thigh_weight``, ``x.trunk_weight`` (per-coordinate
+tracking weights), ``x.shin_ref=hermite|knee``, ``x.shin_fraction``, ``x.shin_delay`` (the
+swing shin's reference) and ``x.stance_delay`` (the stance thigh's Hermite held at ``z0`` for
+this fraction of the step).
 """
 
 from __future__ import annotations
@@ -136,7 +141,14 @@ def run_trial(mocap_file: str | Path, mode: str, overrides: Mapping[str, Any] | 
                                                            schedule.fd_stance_rates),
                      'plan': lambda: schedule.plans, 'landing': lambda: plans}[ref_kind]()
         mpc.reference = boundary_reference(
-            ref_plans, swing_fraction=float(kv.get('swing_fraction', dss.swing_fraction)))
+            ref_plans, swing_fraction=float(kv.get('swing_fraction', dss.swing_fraction)),
+            stance_delay=dss.stance_delay)
+        extra_w = {i: float(kv[k]) for i, k in ((4, 'x.shin_weight'), (3, 'x.stance_shin_weight'),
+                                                (1, 'x.stance_thigh_weight'), (0, 'x.trunk_weight'))
+                   if k in kv}
+        if extra_w or 'x.stance_delay' in kv:
+            mpc.reference = _shin_reference(mpc.reference, ref_plans, kv)
+            mpc.ds_settings = _Weighted(dss, extra_w)
         out = simulate_phases(plans, model, settings, plant, ds_settings=dss, mpc=mpc)
         loop = out.loop
         extra = {'min_toe_fy': float(out.toe_force[:, 1].min()) if len(out.toe_force) else
@@ -154,6 +166,65 @@ def run_trial(mocap_file: str | Path, mode: str, overrides: Mapping[str, Any] | 
         rms_deg=_rms(kin, schedule, loop.times_s, loop.angles), failures=loop.failures,
         endpoint_max_deg=float(np.degrees(np.abs(loop.endpoint_errors())).max()),
         solve_p50_ms=float(1e3 * np.median(st)) if st.size else np.nan, wall_s=wall, **extra)
+
+
+class _Weighted:
+    """Experiment only: ``DoubleSupportSettings`` with extra per-coordinate weights."""
+
+    def __init__(self, base: Any, extra: Mapping[int, float]) -> None:
+        self._base, self._extra = base, dict(extra)
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._base, name)
+
+    @property
+    def tracking_weights(self) -> NDArray[np.float64]:
+        w = np.array(self._base.tracking_weights, dtype=float)
+        for i, v in self._extra.items():
+            w[i] = v
+        return w
+
+
+def _hermite(s: NDArray, T: float, z0: float, dz0: float, zT: float, dzT: float) -> NDArray:
+    return ((2 * s**3 - 3 * s**2 + 1) * z0 + (s**3 - 2 * s**2 + s) * T * dz0
+            + (-2 * s**3 + 3 * s**2) * zT + (s**3 - s**2) * T * dzT)
+
+
+def _shin_reference(base: Any, plans: Sequence[Any], kv: Mapping[str, Any]) -> Any:
+    """Experiment only: the swing shin's reference (``x.shin_ref``), boundary values only.
+
+    ``hermite``: beta2's Hermite compressed to ``x.shin_fraction`` of the step;
+    ``knee``: the swing thigh's reference minus the knee-flexion (alpha2 - beta2) Hermite
+    over ``x.shin_fraction`` of the step.
+    """
+    by_index = {p.index: p for p in plans}
+    kind = str(kv.get('x.shin_ref', 'hermite'))
+    f = float(kv.get('x.shin_fraction', 1.0))
+    d = float(kv.get('x.shin_delay', 0.0))
+
+    def ref(times_s: NDArray[np.float64], plan: Any) -> NDArray[np.float64]:
+        out = np.array(base(times_s, plan), dtype=float)
+        b = by_index.get(plan.index, plan)
+        T = max(plan.t_end_s - plan.t_start_s, 1e-9)
+        u = (np.asarray(times_s, dtype=float) - plan.t_start_s) / T
+        s = np.clip((u - d) / (f - d), 0.0, 1.0)
+        Tf = (f - d) * T
+        z0, zT, dz0, dzT = (np.asarray(a, dtype=float) for a in (b.z0, b.zT, b.dz0, b.dzT))
+        ds_ = float(kv.get('x.stance_delay', 0.0))
+        if ds_ > 0:
+            s1 = np.clip((u - ds_) / (1 - ds_), 0.0, 1.0)
+            out[:, 1] = _hermite(s1, (1 - ds_) * T, z0[1], dz0[1], zT[1], dzT[1])
+        if 'x.shin_weight' not in kv:
+            return out
+        if kind == 'hermite':
+            out[:, 4] = _hermite(s, Tf, z0[4], dz0[4], zT[4], dzT[4])
+        else:
+            k0, kT = z0[2] - z0[4], zT[2] - zT[4]
+            dk0, dkT = dz0[2] - dz0[4], dzT[2] - dzT[4]
+            out[:, 4] = out[:, 2] - _hermite(s, Tf, k0, dk0, kT, dkT)
+        return out
+
+    return ref
 
 
 def _parse_value(text: str) -> Any:

@@ -115,14 +115,15 @@ def mocap_reference(mocap_file: str, *, steps: int, first_step: int, thigh_lengt
 
 def captured_reference(mocap_file: str, *, steps: int, first_step: int, thigh_length_m: float,
                        shin_length_m: float, unit: str = '',
-                       swing_fraction: float = 1.0) -> ReferenceFn:
+                       swing_fraction: float = 1.0,
+                       stance_delay: float = 0.0) -> ReferenceFn:
     """PREDICTIVE: the boundary reference of the capture's own heel-strike states.
 
     ``boundary_reference(captured_boundary_plans(plans, fd_stance_rates))`` of the schedule
     ``gait_mocap.playback.load_schedule`` gives for ``mocap_file`` (the playback's steps and
     indices): per step, the cubic Hermite between its start and end states with the captured
-    finite-difference rates (the swing thigh's compressed to ``swing_fraction`` of the step).
-    Only boundary values are used.
+    finite-difference rates (the swing thigh's compressed to ``swing_fraction`` of the step,
+    the stance thigh's held for ``stance_delay`` of it). Only boundary values are used.
     """
     from gait_mocap.playback import load_schedule
 
@@ -130,7 +131,7 @@ def captured_reference(mocap_file: str, *, steps: int, first_step: int, thigh_le
                                    thigh_length_m=thigh_length_m, shin_length_m=shin_length_m,
                                    unit=unit or None)
     return boundary_reference(captured_boundary_plans(schedule.plans, schedule.fd_stance_rates),
-                              swing_fraction=swing_fraction)
+                              swing_fraction=swing_fraction, stance_delay=stance_delay)
 
 
 class MpcNode:
@@ -176,7 +177,8 @@ class MpcNode:
                     str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
                     first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
                     shin_length_m=params.Lb, unit=str(ctx.parameter('unit')),
-                    swing_fraction=self.ds_settings.swing_fraction)
+                    swing_fraction=self.ds_settings.swing_fraction,
+                    stance_delay=self.ds_settings.stance_delay)
             self.mpc = DoubleSupportMpc(model, self.settings, self.ds_settings,
                                         reference=ds_ref)
             self.settings = self.mpc.settings   # the solver it really uses (ipopt for fatrop)
@@ -225,8 +227,10 @@ class MpcNode:
         self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
         self._targets.clear()   # a new plan can change the next step of any step
         if isinstance(self.mpc, DoubleSupportMpc) and self.ds_reference == 'landing':
+            ds = self.mpc.ds_settings
             self.mpc.reference = boundary_reference(
-                tuple(self._plans.values()), swing_fraction=self.mpc.ds_settings.swing_fraction)
+                tuple(self._plans.values()), swing_fraction=ds.swing_fraction,
+                stance_delay=ds.stance_delay)
 
     def _target(self, plan: StepPlan) -> StepPlan:
         """The end state the MPC aims at for ``plan`` (built once per plan and plan set)."""
