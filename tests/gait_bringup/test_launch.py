@@ -156,12 +156,12 @@ def test_the_yaml_drives_the_local_runtime_too() -> None:
     assert set(params) == {cls.NAME for cls in classes}
 
 
-def test_phases_argument_switches_playback_mpc_and_plant_together() -> None:
+def test_phases_argument_switches_playback_reference_mpc_and_plant_together() -> None:
     from gait_contract.schedule import PHASES
 
     classes = _need_all_classes()
     _, param, nodes, text = _literal('ARGUMENTS')['phases']
-    assert param == 'phases' and nodes == ('mocap_playback', 'mpc', 'plant')
+    assert param == 'phases' and nodes == ('mocap_playback', 'reference', 'mpc', 'plant')
     assert all(value in text for value in PHASES)
     tree = yaml.safe_load(CONFIG.read_text(encoding='utf-8'))
     for cls in classes.values():

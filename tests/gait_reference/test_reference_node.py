@@ -176,3 +176,66 @@ def test_seed_parameter_set(ctx) -> None:
     B1, A = linearisation(ModelConfig(parameter_set='seed').parameters())
     z, _ = ballistic_step(B1, A, Z0, ZT, 0.5).evaluate(0.25)
     assert np.allclose(_angles(ctx)[-1].position, z)
+
+
+def test_double_support_mode_references_both_phases_of_a_step() -> None:
+    """Hermite of the boundary states until the (earlier) toe off, then the ballistic step."""
+    from gait_model.double_support import TOE_OFF_LEAD_KEY
+
+    lead, t0, T, toe = 0.045, 0.2, 0.6, 0.2      # double support: 0.2 .. 0.355 s (off-tick)
+    dz0 = np.array([0.1, -1.2, 2.0, -0.5, 1.5])
+    dzT = np.array([-0.2, -0.8, 1.0, -1.5, 0.5])
+    ctx = FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double-support',
+                       TOE_OFF_LEAD_KEY: lead})
+    node = ReferenceNode(ctx)
+    assert node.phases == 'double-support'
+    plan = StepPlan(index=0, stance=Stance.RIGHT, t_start_s=t0, duration_s=T,
+                    t_toe_off_s=t0 + toe, z0=Z0, zT=ZT, dz0=dz0, dzT=dzT)
+    ctx.subs[STEP_PLAN.name](plan.to_record())
+    ctx.run_until(t0 + T)
+    out = _angles(ctx)
+    assert len(out) == 61
+    t_ds = toe - lead
+    # the oracle: the Hermite as a cubic polynomial through the boundary states
+    basis = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [1, T, T ** 2, T ** 3],
+                      [0, 1, 2 * T, 3 * T ** 2]], dtype=float)
+    coef = np.linalg.solve(basis, np.vstack([Z0, dz0, ZT, dzT]))       # (4, 5)
+    B1, A = linearisation(ModelConfig().parameters())
+    z_ds = np.array([1.0, t_ds, t_ds ** 2, t_ds ** 3]) @ coef
+    single = ballistic_step(B1, A, z_ds, ZT, T - t_ds)
+    for r in out:
+        t = r.stamp_s - t0
+        z = coordinates_from_segments(r.position, Stance.RIGHT)
+        dz = coordinates_from_segments(r.velocity, Stance.RIGHT)
+        if t < t_ds - 1e-9:
+            np.testing.assert_allclose(z, np.array([1.0, t, t ** 2, t ** 3]) @ coef, atol=1e-12)
+            np.testing.assert_allclose(dz, np.array([0.0, 1.0, 2 * t, 3 * t ** 2]) @ coef,
+                                       atol=1e-10)
+        else:
+            zs, dzs = single.evaluate(t - t_ds)
+            np.testing.assert_allclose(z, zs, atol=1e-12)
+            np.testing.assert_allclose(dz, dzs, atol=1e-12)
+    np.testing.assert_allclose(coordinates_from_segments(out[0].velocity, Stance.RIGHT), dz0,
+                               atol=1e-12)                              # starts at dz0
+    np.testing.assert_allclose(coordinates_from_segments(out[-1].position, Stance.RIGHT), ZT,
+                               atol=1e-9)                               # ends at zT
+    # the seed mode of the same plan is one ballistic step over the whole duration
+    seed = FakeContext(dict(ReferenceNode.PARAMETERS))
+    ReferenceNode(seed)
+    seed.subs[STEP_PLAN.name](plan.to_record())
+    seed.run_until(t0 + T)
+    whole = ballistic_step(B1, A, Z0, ZT, T)
+    for r in _angles(seed):
+        np.testing.assert_allclose(coordinates_from_segments(r.position, Stance.RIGHT),
+                                   whole.evaluate(r.stamp_s - t0)[0], atol=1e-12)
+
+
+def test_bad_phase_or_lead_is_refused() -> None:
+    from gait_contract.errors import ConfigError, GaitInputError
+    from gait_model.double_support import TOE_OFF_LEAD_KEY
+
+    with pytest.raises(ConfigError):
+        ReferenceNode(FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double'}))
+    with pytest.raises(GaitInputError, match='toe_off_lead_s'):
+        ReferenceNode(FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double-support',
+                                   TOE_OFF_LEAD_KEY: -0.1}))

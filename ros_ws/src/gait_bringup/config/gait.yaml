@@ -35,6 +35,10 @@ reference:
       thigh_length_m: 0.0
       shin_length_m: 0.0
     rate_hz: 100.0
+    phases: seed
+    mpc:
+      double_support:
+        toe_off_lead_s: 0.06
 mpc:
   ros__parameters:
     subject:

@@ -6,8 +6,8 @@
 Arguments: ``params_file`` (default: this package's ``config/gait.yaml``), ``start_delay_s``,
 and those of ``ARGUMENTS``: ``mocap_file`` (BVH/C3D), ``output_dir`` (the recorder's bag
 directory), ``mode`` (``predictive``/``tracking``), ``phases`` (``seed``/``double-support``,
-``gait_contract.schedule.PHASES``: the playback's plans, the MPC and the plant switch
-together). A non-empty one overrides the YAML for every node that declares that parameter;
+``gait_contract.schedule.PHASES``: the playback's plans, the reference, the MPC and the
+plant switch together). A non-empty one overrides the YAML for every node that declares that parameter;
 empty keeps the YAML's value. With a
 ``mocap_file``, the subject's height and thigh/shin lengths come from its skeleton (as
 ``gait-sim run --mocap`` does).
@@ -50,7 +50,7 @@ ARGUMENTS = {
     'output_dir': ('', 'output_dir', ('recorder',),
                    "the recorder's rosbag2 directory (must not exist); empty: the YAML's"),
     'mode': ('', 'mode', ('mpc',), "predictive or tracking; empty: the YAML's"),
-    'phases': ('', 'phases', ('mocap_playback', 'mpc', 'plant'),
+    'phases': ('', 'phases', ('mocap_playback', 'reference', 'mpc', 'plant'),
                'seed (single support only, the seed\'s model) or double-support (each step '
                'starts in double support until toe off); empty: the YAML\'s (seed)'),
 }

@@ -65,6 +65,7 @@ __all__ = [
     'LANDINGS',
     'MAX_LIFT',
     'MIN_LIFT',
+    'TOE_OFF_LEAD_KEY',
     'TOE_OFF_LEAD_S',
     'TOE_TIP_REACH_FRACTION',
     'DoubleSupportModel',
@@ -99,6 +100,9 @@ BALL_REACH_FRACTION = 0.5
 """Ankle to the ball of the foot, in foot lengths (horizontal, foot flat)."""
 TOE_TIP_REACH_FRACTION = 0.77
 """Ankle to the toe tip, in foot lengths (horizontal, foot flat)."""
+TOE_OFF_LEAD_KEY = 'mpc.double_support.toe_off_lead_s'
+"""The parameter key of that lead, one name for every node that needs it (the MPC's
+``DoubleSupportSettings.toe_off_lead_s``, the plant, the reference)."""
 TOE_OFF_LEAD_S = 0.06
 """How long (s) before the detected toe off (Zeni) the toe contact of double support ends by
 default: the toe is nearly unloaded at the end of pre-swing (chosen by leave-one-out over

@@ -60,16 +60,17 @@ from gait_contract.topics import (
     STEP_PLAN,
 )
 from gait_model.config import ModelConfig
-from gait_model.double_support import FOOT_PARAMETERS, TOE_OFF_LEAD_S, foot_geometry
+from gait_model.double_support import (
+    FOOT_PARAMETERS,
+    TOE_OFF_LEAD_KEY,
+    TOE_OFF_LEAD_S,
+    foot_geometry,
+)
 from gait_plant.double_support import DoubleSupportPlant
 from gait_plant.plant import Plant, PlantSettings
 
 __all__ = ['DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M', 'TOE_OFF_LEAD_KEY', 'PlantNode',
            'foot_geometry', 'stick_figure']
-
-TOE_OFF_LEAD_KEY = 'mpc.double_support.toe_off_lead_s'
-"""The MPC's key (``DoubleSupportSettings.toe_off_lead_s``), read by the plant too: the toe
-contact ends this long (s) before each plan's toe off, in the plant as in the MPC's model."""
 
 DS_DIAGNOSTICS: tuple[str, ...] = (
     'phase', 'toe_fy_min_n', 'stance_ry_min_n', 'tension_samples', 'heel_samples',

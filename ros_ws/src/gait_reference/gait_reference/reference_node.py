@@ -4,7 +4,11 @@ Subscribes ``/gait/step_plan`` (every plan kept, sorted by start time) and, on a
 ``rate_hz``, publishes ``/reference/segment_angles`` (JointState: names ``SEGMENTS``, position in
 rad, velocity in rad/s) for the step active at the current time: the ballistic step from the
 plan's ``z0`` to its ``zT`` in its duration (DESIGN section 5), evaluated at ``t - t_start`` and
-reordered into anatomical order for the plan's stance leg. Nothing is published before the
+reordered into anatomical order for the plan's stance leg. With ``phases: double-support``
+each step is referenced in two pieces (``gait_reference.phased``): the cubic Hermite between
+the plan's boundary states during double support (until the plan's toe off, brought forward by
+``mpc.double_support.toe_off_lead_s`` as in the plant and the MPC), then the ballistic step
+from there to ``zT``. Nothing is published before the
 first plan starts or after the last step ends. A resonant or malformed plan is logged once
 (``warn``) and skipped; the node never raises on bad input.
 """
@@ -21,10 +25,13 @@ from gait_contract.errors import GaitInputError
 from gait_contract.joints import SEGMENTS, segments_from_coordinates
 from gait_contract.node_api import NodeContext
 from gait_contract.records import JointStateRecord, StepPlan
+from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
 from gait_contract.topics import REFERENCE_SEGMENT_ANGLES, STEP_PLAN
 from gait_model.config import ModelConfig
+from gait_model.double_support import TOE_OFF_LEAD_KEY, TOE_OFF_LEAD_S
 from gait_model.dynamics import linearisation
-from gait_reference.boundary_value import BallisticStep, ballistic_step
+from gait_reference.boundary_value import BallisticStep
+from gait_reference.phased import PhasedStep, phased_step
 
 __all__ = ['ReferenceNode']
 
@@ -33,7 +40,9 @@ class ReferenceNode:
     """ROS-free node (gait_contract.node_api) producing the analytic step reference."""
 
     NAME: ClassVar[str] = 'reference'
-    PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS, 'rate_hz': 100.0}
+    PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS, 'rate_hz': 100.0,
+                                               'phases': PHASES[0],
+                                               TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S}
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
@@ -44,9 +53,14 @@ class ReferenceNode:
         rate = float(ctx.parameter('rate_hz'))
         if not np.isfinite(rate) or rate <= 0.0:
             raise GaitInputError(f'reference rate_hz={rate!r}: expected a positive rate (Hz)')
+        self.phases = check_phases(ctx.parameter('phases'))
+        self._lead = float(ctx.parameter(TOE_OFF_LEAD_KEY))
+        if not (np.isfinite(self._lead) and self._lead >= 0.0):
+            raise GaitInputError(f'reference {TOE_OFF_LEAD_KEY}={self._lead!r}: expected a '
+                                 'finite number >= 0 (s)')
         self._plans: list[StepPlan] = []
         self._starts: list[float] = []
-        self._steps: dict[int, BallisticStep | None] = {}   # keyed by plan index
+        self._steps: dict[int, BallisticStep | PhasedStep | None] = {}   # by plan index
         self._warned: set[tuple[int, str]] = set()
         self.published = 0
         self.skipped_plans = 0
@@ -78,11 +92,15 @@ class ReferenceNode:
         self._plans.insert(pos, plan)
         self._starts.insert(pos, plan.t_start_s)
 
-    def _step_for(self, plan: StepPlan) -> BallisticStep | None:
+    def _step_for(self, plan: StepPlan) -> BallisticStep | PhasedStep | None:
         if plan.index not in self._steps:
+            # single support only: the whole step is ballistic (t_ds = 0)
+            t_ds = (plan.t_toe_off_s - self._lead - plan.t_start_s
+                    if self.phases == DOUBLE_SUPPORT else 0.0)
             try:
-                step: BallisticStep | None = ballistic_step(
-                    self._B1, self._A, plan.z0, plan.zT, plan.duration_s, self._g)
+                step: BallisticStep | PhasedStep | None = phased_step(
+                    self._B1, self._A, plan.z0, plan.dz0, plan.zT, plan.dzT, plan.duration_s,
+                    t_ds, self._g)
             except GaitInputError as err:
                 self._warn_once(plan.index, 'plan', f'step {plan.index} skipped: {err}')
                 self.skipped_plans += 1

@@ -251,7 +251,8 @@ SHARED_DOUBLE_SUPPORT_KEYS: tuple[str, ...] = (
     'model.foot_length_m', 'model.toe_reach_fraction', 'model.ankle_height_m',
     'mpc.double_support.toe_off_lead_s')
 """Parameters several nodes read in double-support mode (the trailing foot, the end of its
-toe contact): the playback's landing plans, the MPC's model and the plant must agree."""
+toe contact): the playback's landing plans, the MPC's model, the plant and the reference must
+agree."""
 
 
 def _effective_parameters(
