@@ -7,10 +7,9 @@ Arguments: ``params_file`` (default: this package's ``config/gait.yaml``), ``sta
 and those of ``ARGUMENTS``: ``mocap_file`` (BVH/C3D), ``output_dir`` (the recorder's bag
 directory), ``mode`` (``predictive``/``tracking``), ``phases`` (``seed``/``double-support``,
 ``gait_contract.schedule.PHASES``: the playback's plans, the reference, the MPC and the
-plant switch together). A non-empty one overrides the YAML for every node that declares that parameter;
-empty keeps the YAML's value. With a
-``mocap_file``, the subject's height and thigh/shin lengths come from its skeleton (as
-``gait-sim run --mocap`` does).
+plant switch together). A non-empty one overrides the YAML for every node that declares that
+parameter; empty keeps the YAML's value. With a ``mocap_file``, the subject's height and
+thigh/shin lengths come from its skeleton (as ``gait-sim run --mocap`` does).
 
 Every node also gets ``run_start_ns`` (the rclpy adapter's parameter): the ROS time of run
 time 0, ``start_delay_s`` after the launch, the same for all five, so that they share one run
