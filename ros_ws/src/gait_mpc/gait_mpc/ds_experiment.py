@@ -44,6 +44,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gait_mpc.tuning import parse_value
+
 __all__ = ['TrialScore', 'main', 'run_trial', 'trial_setup']
 
 
@@ -227,18 +229,6 @@ def _shin_reference(base: Any, plans: Sequence[Any], kv: Mapping[str, Any]) -> A
     return ref
 
 
-def _parse_value(text: str) -> Any:
-    low = text.lower()
-    if low in ('true', 'false'):
-        return low == 'true'
-    for kind in (int, float):
-        try:
-            return kind(text)
-        except ValueError:
-            pass
-    return text
-
-
 def main(argv: Sequence[str] | None = None) -> int:
     """Command line: one mode over trials; per-trial lines, the mean, optional JSON."""
     ap = argparse.ArgumentParser(prog='python -m gait_mpc.ds_experiment', description=__doc__)
@@ -252,7 +242,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     kv = {}
     for item in args.set:
         key, _, value = item.partition('=')
-        kv[key] = _parse_value(value)
+        kv[key] = parse_value(value)
     scores = []
     for trial in args.trials:
         score = run_trial(trial, args.mode, kv, steps=args.steps)

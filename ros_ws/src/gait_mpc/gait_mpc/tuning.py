@@ -30,7 +30,7 @@ import numpy as np
 from gait_contract.joints import SEGMENTS
 from gait_mpc.settings import MpcSettings
 
-__all__ = ['TrialReport', 'evaluate_trial', 'main']
+__all__ = ['TrialReport', 'evaluate_trial', 'main', 'parse_value']
 
 
 @dataclass(frozen=True)
@@ -134,7 +134,8 @@ def evaluate_trial(mocap_file: str | Path, settings: MpcSettings, *, steps: int 
         landing_heights_cm=[100 * h for h in res.landing_heights_m], wall_s=wall)
 
 
-def _parse_value(text: str) -> Any:
+def parse_value(text: str) -> Any:
+    """A ``--set KEY=VALUE`` value: ``true``/``false``, an int, a float, else the text."""
     low = text.lower()
     if low in ('true', 'false'):
         return low == 'true'
@@ -161,11 +162,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     for item in args.set:
         key, _, value = item.partition('=')
         if key.startswith('model.'):
-            model_kv[key[6:]] = _parse_value(value)
+            model_kv[key[6:]] = parse_value(value)
         elif key.startswith('plant.'):
-            plant_kv[key[6:]] = _parse_value(value)
+            plant_kv[key[6:]] = parse_value(value)
         else:
-            mpc_kv[key] = _parse_value(value)
+            mpc_kv[key] = parse_value(value)
     settings = MpcSettings.from_mapping(mpc_kv)
     reports = []
     for trial in args.trials:
