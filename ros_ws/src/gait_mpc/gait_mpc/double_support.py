@@ -82,6 +82,7 @@ from gait_mpc.ocp import (
     RATE_SCALE,
     EndpointOcp,
     actuated_map,
+    integrate_accelerations,
     structured_inverse_dynamics,
 )
 from gait_mpc.settings import MpcSettings
@@ -897,12 +898,7 @@ class DoubleSupportMpc:
     def _rollout(self, a: NDArray, lam: NDArray, P2: NDArray, h: NDArray,
                  x: NDArray) -> NDArray[np.float64]:
         n = len(h)
-        z = np.empty((n + 1, _NZ))
-        dz = np.empty_like(z)
-        z[0], dz[0] = x[:_NZ], x[_NZ:]
-        for k in range(n):
-            z[k + 1] = z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k]
-            dz[k + 1] = dz[k] + h[k] * a[k]
+        z, dz = integrate_accelerations(x, a, h)
         w = np.zeros((n + 1, N_INPUTS))
         if self._w_prev is not None:
             w[0] = self._w_prev

@@ -36,7 +36,13 @@ from gait_contract.joints import (
 )
 from gait_contract.layouts import SolveStatus
 from gait_contract.records import StepPlan
-from gait_mpc.ocp import ACC_SCALE, N_ACTUATED, RATE_SCALE, EndpointOcp
+from gait_mpc.ocp import (
+    ACC_SCALE,
+    N_ACTUATED,
+    RATE_SCALE,
+    EndpointOcp,
+    integrate_accelerations,
+)
 from gait_mpc.settings import MpcSettings
 
 __all__ = ['EndpointMpc', 'ReferenceFn', 'SolveResult', 'clearance_profile']
@@ -557,12 +563,7 @@ class EndpointMpc:
         """Decision vector of accelerations ``a`` integrated from ``x`` (dynamics hold)."""
         ocp = self.ocp
         n = len(h)
-        z = np.empty((n + 1, N_COORDINATES))
-        dz = np.empty_like(z)
-        z[0], dz[0] = x[:N_COORDINATES], x[N_COORDINATES:]
-        for k in range(n):
-            z[k + 1] = z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k]
-            dz[k + 1] = dz[k] + h[k] * a[k]
+        z, dz = integrate_accelerations(x, a, h)
         w = np.empty((n + 1, N_ACTUATED))
         w[0] = np.zeros(N_ACTUATED) if self._w_prev is None else self._w_prev[:N_ACTUATED]
         w[1:] = np.array(self._f_torques_map(z[:-1].T, dz[:-1].T, np.asarray(a).T)).T

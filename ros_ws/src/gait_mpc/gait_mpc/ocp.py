@@ -42,7 +42,7 @@ from gait_contract.joints import N_COORDINATES
 from gait_mpc.settings import MpcSettings
 
 __all__ = ['N_ACTUATED', 'N_CONSTS', 'EndpointOcp', 'OcpLayout', 'actuated_map',
-           'structured_constants', 'structured_inverse_dynamics']
+           'integrate_accelerations', 'structured_constants', 'structured_inverse_dynamics']
 
 N_ACTUATED = 5
 """Actuated inputs in single support: ``[u1, u2, q1, q2, P1]`` (``P2 = 0``)."""
@@ -60,6 +60,24 @@ DEFECT_SCALE = 1e-2
 N_CONSTS = 25 + 5 + 2 + 5
 """Model and bound constants carried as parameters: ``c`` (5x5), ``g A_ii`` (5), ``La``,
 ``Lb`` (m), torque scale (5, N·m); so one compiled NLP serves every subject."""
+
+
+def integrate_accelerations(x: NDArray, a: NDArray,
+                            h: NDArray) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Knot states of piecewise-constant accelerations: the NLP's exact double-integrator updates.
+
+    ``z_{k+1} = z_k + h_k dz_k + h_k^2 a_k / 2``, ``dz_{k+1} = dz_k + h_k a_k`` from the state
+    ``x = [z_0, dz_0]`` (rad, rad/s), ``a`` (N, 5) rad/s^2, ``h`` (N,) s; returns ``(z, dz)``,
+    each (N + 1, 5).
+    """
+    n = len(h)
+    z = np.empty((n + 1, _NZ))
+    dz = np.empty_like(z)
+    z[0], dz[0] = x[:_NZ], x[_NZ:2 * _NZ]
+    for k in range(n):
+        z[k + 1] = z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a[k]
+        dz[k + 1] = dz[k] + h[k] * a[k]
+    return z, dz
 
 
 def _sx(f: ca.Function) -> ca.Function:

@@ -214,11 +214,7 @@ class DoubleSupportPlant(Plant):
         Raises:
             ValueError: non-finite torques or a negative duration.
         """
-        w = np.asarray(w, dtype=float).reshape(N_INPUTS)
-        if not np.all(np.isfinite(w)):
-            raise ValueError('torques must be finite')
-        if duration_s < 0:
-            raise ValueError('duration must be >= 0')
+        w = self._checked_inputs(w, duration_s)
         if duration_s == 0:
             return self.x[None, :].copy()
         t_end = self.t_s + duration_s

@@ -182,6 +182,16 @@ class Plant:
         return float(self.stance_ankle[1] + self._f_swing.call(z)[0][0, 1])
 
     # -- integration ----------------------------------------------------------------------
+    @staticmethod
+    def _checked_inputs(w: NDArray[np.float64], duration_s: float) -> NDArray[np.float64]:
+        """``w`` as a (6,) float array; ``ValueError`` on non-finite torques or ``T < 0``."""
+        w = np.asarray(w, dtype=float).reshape(N_INPUTS)
+        if not np.all(np.isfinite(w)):
+            raise ValueError('torques must be finite')
+        if duration_s < 0:
+            raise ValueError('duration must be >= 0')
+        return w
+
     def advance(self, w: NDArray[np.float64], duration_s: float) -> NDArray[np.float64]:
         """Integrate ``duration_s`` (s) with the model inputs ``w`` (6, N·m) held.
 
@@ -192,11 +202,7 @@ class Plant:
         Raises:
             ValueError: non-finite torques or a negative duration.
         """
-        w = np.asarray(w, dtype=float).reshape(N_INPUTS)
-        if not np.all(np.isfinite(w)):
-            raise ValueError('torques must be finite')
-        if duration_s < 0:
-            raise ValueError('duration must be >= 0')
+        w = self._checked_inputs(w, duration_s)
         if duration_s == 0:
             return self.x[None, :].copy()
         self.w = w.copy()
