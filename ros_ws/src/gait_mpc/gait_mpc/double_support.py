@@ -76,7 +76,12 @@ from gait_model.double_support import (
 from gait_model.dynamics import relabel
 from gait_mpc._params import flatten, parameters_of, values_from
 from gait_mpc.closed_loop import ClosedLoopResult, StepEnd
-from gait_mpc.endpoint_mpc import SolveResult, clearance_profile, solution_quality
+from gait_mpc.endpoint_mpc import (
+    SolveResult,
+    clearance_profile,
+    hermite_accelerations,
+    solution_quality,
+)
 from gait_mpc.ocp import (
     ACC_SCALE,
     RATE_SCALE,
@@ -891,7 +896,7 @@ class DoubleSupportMpc:
             if mode == 'primal_dual':
                 return v, prev['lam_g'], prev['lam_x']
             return v, None, None
-        a = _hermite(x, plan.zT, plan.dzT, tau, h)
+        a = hermite_accelerations(x, plan.zT, plan.dzT, tau, h)
         lam0 = np.where(np.asarray(delta) > 0.5, 0.3 * self.model.params.M * 9.81, 0.0)
         return self._rollout(a, lam0, np.zeros(n), h, x), None, None
 
@@ -943,19 +948,6 @@ _RESULT_FIELDS = {f.name: f for f in dataclasses.fields(SolveResult)}
 def _result(**values: Any) -> SolveResult:
     """A ``SolveResult`` from the values its fields name (extra values dropped)."""
     return SolveResult(**{k: v for k, v in values.items() if k in _RESULT_FIELDS})
-
-
-def _hermite(x: NDArray, zT: NDArray, dzT: NDArray, tau: NDArray,
-             h: NDArray) -> NDArray[np.float64]:
-    """Mid-interval accelerations (N, 5) of the cubic Hermite from ``x`` to ``(zT, dzT)``."""
-    T = float(tau[-1])
-    z0, dz0 = x[:_NZ], x[_NZ:]
-    zT = np.asarray(zT, dtype=float)
-    dzT = np.asarray(dzT, dtype=float)
-    c2 = (3 * (zT - z0) - (2 * dz0 + dzT) * T) / T ** 2
-    c3 = (-2 * (zT - z0) + (dz0 + dzT) * T) / T ** 3
-    t_mid = np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
-    return 2 * c2[None, :] + 6 * c3[None, :] * t_mid[:, None]
 
 
 # ------------------------------------------------------------------------------------------

@@ -45,7 +45,8 @@ from gait_mpc.ocp import (
 )
 from gait_mpc.settings import MpcSettings
 
-__all__ = ['EndpointMpc', 'ReferenceFn', 'SolveResult', 'clearance_profile']
+__all__ = ['EndpointMpc', 'ReferenceFn', 'SolveResult', 'clearance_profile',
+           'hermite_accelerations']
 
 ReferenceFn = Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]
 """``ref(times_s (k,), plan) -> z (k, 5)``: a trajectory to track, model coordinates of the
@@ -556,7 +557,7 @@ class EndpointMpc:
             if mode == 'primal_dual':
                 return v, prev['lam_g'], prev['lam_x']
             return v, None, None
-        a = _hermite_accelerations(x, plan.zT, plan.dzT, tau, h)
+        a = hermite_accelerations(x, plan.zT, plan.dzT, tau, h)
         return self._rollout(a, h, x), None, None
 
     def _rollout(self, a: NDArray, h: NDArray, x: NDArray) -> NDArray[np.float64]:
@@ -638,8 +639,8 @@ def _flat(value: Any) -> NDArray[np.float64]:
     return np.asarray(value, dtype=float).reshape(-1)
 
 
-def _hermite_accelerations(x: NDArray, zT: NDArray, dzT: NDArray, tau: NDArray,
-                           h: NDArray) -> NDArray[np.float64]:
+def hermite_accelerations(x: NDArray, zT: NDArray, dzT: NDArray, tau: NDArray,
+                          h: NDArray) -> NDArray[np.float64]:
     """Cold-start guess: accelerations (N, 5) of a cubic Hermite, sampled mid-interval.
 
     The cubic runs from ``x`` to ``(zT, dzT)`` over ``tau[-1]``.
