@@ -5,7 +5,7 @@ BIN := $(VENV)/bin
 PKGS := $(sort $(dir $(wildcard ros_ws/src/*/setup.py)))
 STAMP := $(VENV)/.installed
 
-.PHONY: setup demo test lint bench clean
+.PHONY: setup demo test lint bench ros-check clean
 
 setup: $(STAMP)
 
@@ -26,6 +26,13 @@ test: lint
 
 bench: setup
 	$(BIN)/gait-sim bench --out runs/bench.json
+
+# Opt-in, never part of `make test` or CI: the real ROS 2 graph against `gait-sim run`.
+# Needs a sourced ROS 2 Jazzy (e.g. inside the image of docker/); ARGS go to the tool
+# (trial files, --timings, --repeat N, --load N, --keep DIR; see --help).
+ros-check:
+	@command -v ros2 >/dev/null || { echo 'ros-check: no ROS 2 here; source /opt/ros/jazzy/setup.bash first' >&2; exit 2; }
+	python3 ros_ws/src/gait_sim/gait_sim/ros_check.py $(ARGS)
 
 clean:
 	rm -rf $(VENV) runs .pytest_cache .ruff_cache

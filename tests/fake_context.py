@@ -13,6 +13,8 @@ class Bus:
 
     def __init__(self) -> None:
         self.t = 0.0
+        self.wall = 0.0
+        self.publishers: dict[str, int] = {}
         self.subs: dict[str, list[Callable[[Any], None]]] = {}
         self.log: list[tuple[float, str, Any]] = []
 
@@ -44,11 +46,14 @@ class FakeContext:
         unknown = set(overrides or {}) - set(node_cls.PARAMETERS)
         assert not unknown, f'undeclared parameters {unknown}'
         self.timers: list[tuple[float, Callable[[], None]]] = []
+        self.wall_timers: list[tuple[float, Callable[[], None]]] = []
+        self.shutdown_requested = False
         self.logs: list[tuple[str, str]] = []
         self.publishers: list[Topic] = []
 
     def create_publisher(self, topic: Topic) -> _Pub:
         self.publishers.append(topic)
+        self.bus.publishers[topic.name] = self.bus.publishers.get(topic.name, 0) + 1
         return _Pub(self, topic)
 
     def create_subscription(self, topic: Topic, callback: Callable[[Any], None]) -> None:
@@ -59,6 +64,21 @@ class FakeContext:
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> None:
         self.timers.append((period_s, callback))
+
+    def create_wall_timer(self, period_s: float, callback: Callable[[], None]) -> None:
+        self.wall_timers.append((period_s, callback))
+
+    def wall_s(self) -> float:
+        return self.bus.wall
+
+    def subscription_count(self, topic: Topic) -> int:
+        return len(self.bus.subs.get(topic.name, [])) + (99 if topic.name == '/clock' else 0)
+
+    def publisher_count(self, topic: Topic) -> int:
+        return self.bus.publishers.get(topic.name, 0)
+
+    def request_shutdown(self) -> None:
+        self.shutdown_requested = True
 
     def now_s(self) -> float:
         return self.bus.t

@@ -75,13 +75,15 @@ def test_launch_declares_its_arguments_and_the_ros_entry_point() -> None:
     functions = {n.name for n in tree.body if isinstance(n, ast.FunctionDef)}
     assert 'generate_launch_description' in functions
     arguments = _literal('ARGUMENTS')
-    assert set(arguments) == {'mocap_file', 'output_dir', 'mode', 'phases'}
+    assert set(arguments) == {'mocap_file', 'output_dir', 'mode', 'phases', 'timing'}
     assert arguments['mocap_file'][0] == ''
     assert arguments['phases'][0] == ''          # empty: the YAML's phase mode (seed)
+    assert arguments['timing'][0] == ''          # empty: the YAML's timing (lockstep)
+    assert set(arguments['timing'][2]) == {'mpc', 'plant'}
     calls = [n for n in ast.walk(tree) if isinstance(n, ast.Call)]
     declared = [c.args[0].value for c in calls if getattr(c.func, 'id', '') ==
                 'DeclareLaunchArgument' and c.args and isinstance(c.args[0], ast.Constant)]
-    assert declared == ['params_file', 'start_delay_s']   # the others come from ARGUMENTS
+    assert declared == ['params_file']   # the others come from ARGUMENTS (no start delay)
     share = [c for c in calls if getattr(c.func, 'id', '') == 'get_package_share_directory']
     assert [ast.literal_eval(c.args[0]) for c in share] == ['gait_bringup']
     imported = {a.name for n in tree.body if isinstance(n, ast.ImportFrom) for a in n.names}
@@ -89,11 +91,18 @@ def test_launch_declares_its_arguments_and_the_ros_entry_point() -> None:
             'LaunchDescription'} <= imported
 
 
-def test_every_node_gets_the_adapters_run_start() -> None:
-    from gait_ros.adapter import RUN_START
-
+def test_the_recorders_exit_ends_the_launch() -> None:
+    """The run ends by itself: an OnProcessExit handler on the recorder emits Shutdown."""
+    calls = [n for n in ast.walk(_launch_tree()) if isinstance(n, ast.Call)]
+    handlers = [c for c in calls if getattr(c.func, 'id', '') == 'OnProcessExit']
+    assert len(handlers) == 1
+    keywords = {k.arg: k.value for k in handlers[0].keywords}
+    assert set(keywords) == {'target_action', 'on_exit'}
+    emitted = [n for n in ast.walk(keywords['on_exit']) if isinstance(n, ast.Call)
+               and getattr(n.func, 'id', '') == 'Shutdown']
+    assert emitted, 'on_exit must emit a Shutdown event'
     text = LAUNCH.read_text(encoding='utf-8')
-    assert f"overrides['{RUN_START}'] = run_start_ns" in text
+    assert "if name == 'recorder':" in text and 'run_start' not in text
 
 
 def test_bringup_setup_installs_the_launch_file_and_the_yaml() -> None:

@@ -39,7 +39,13 @@ from gait_contract.records import (
     MarkerArrayRecord,
     MultiArrayRecord,
 )
-from gait_contract.topics import DIAGNOSTIC_ARRAY, FLOAT64_MULTI_ARRAY, JOINT_STATE, MARKER_ARRAY
+from gait_contract.topics import (
+    CLOCK_TYPE,
+    DIAGNOSTIC_ARRAY,
+    FLOAT64_MULTI_ARRAY,
+    JOINT_STATE,
+    MARKER_ARRAY,
+)
 
 _FIELDS = get_typestore(Stores.ROS2_JAZZY).fielddefs
 _INTS = {'int8', 'uint8', 'int16', 'uint16', 'int32', 'uint32', 'int64', 'uint64', 'char'}
@@ -166,7 +172,8 @@ def test_round_trip_rclpy_flavour(msg_type: str, record: object) -> None:
 
 
 def test_supported_types_are_the_contract_types() -> None:
-    assert {JOINT_STATE, FLOAT64_MULTI_ARRAY, MARKER_ARRAY, DIAGNOSTIC_ARRAY} == SUPPORTED_TYPES
+    assert {JOINT_STATE, FLOAT64_MULTI_ARRAY, MARKER_ARRAY, DIAGNOSTIC_ARRAY,
+            CLOCK_TYPE} == SUPPORTED_TYPES
 
 
 def test_strict_flavour_rejects_numpy_arrays() -> None:

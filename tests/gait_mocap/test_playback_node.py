@@ -20,7 +20,14 @@ from gait_contract.records import (
     MultiArrayRecord,
     StepPlan,
 )
-from gait_contract.topics import MOCAP_MARKERS, MOCAP_SEGMENT_ANGLES, STEP_PLAN, Topic
+from gait_contract.topics import (
+    CAPTURED_BOUNDARIES,
+    MOCAP_MARKERS,
+    MOCAP_SEGMENT_ANGLES,
+    READY,
+    STEP_PLAN,
+    Topic,
+)
 from gait_mocap.markers import LEG_OFFSET_M
 from gait_mocap.playback import load_schedule
 from gait_mocap.playback_node import PlaybackNode
@@ -93,7 +100,16 @@ def test_default_gait_plays_plans_then_frames() -> None:
     ctx = FakeContext(steps=3)
     node = PlaybackNode(ctx)
     assert {t.name for t in ctx.topics} == {MOCAP_SEGMENT_ANGLES.name, MOCAP_MARKERS.name,
-                                            STEP_PLAN.name}
+                                            STEP_PLAN.name, CAPTURED_BOUNDARIES.name,
+                                            READY.name}
+    (ready,) = (r for _, r in ctx.published[READY.name])
+    assert ready.name == 'mocap_playback' and dict(ready.values) == {'steps': '3'}
+    captured = [StepPlan.from_array(r.data) for _, r in ctx.published[CAPTURED_BOUNDARIES.name]]
+    assert [p.index for p in captured] == [0, 1, 2]
+    for cap, plan in zip(captured, node.plans, strict=True):   # boundary postures only
+        np.testing.assert_array_equal(cap.z0, plan.z0)
+        np.testing.assert_array_equal(cap.zT, plan.zT)
+        assert (cap.t_start_s, cap.duration_s) == (plan.t_start_s, plan.duration_s)
     plans = ctx.published[STEP_PLAN.name]
     assert len(plans) == 3 and all(t == 0.0 for t, _ in plans)  # at construction
     decoded = []

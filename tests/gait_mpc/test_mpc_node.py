@@ -9,11 +9,14 @@ import pytest
 from gait_contract.joints import SEGMENTS, TORQUES, segments_from_coordinates, torques_from_inputs
 from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND
 from gait_contract.records import DiagnosticRecord, JointStateRecord, MultiArrayRecord
+from gait_contract.timing import AWAIT_KEY, command_stamp, ready_record
 from gait_contract.topics import (
+    CAPTURED_BOUNDARIES,
     DIAGNOSTICS,
     MPC_PREDICTION,
     MPC_TORQUE_COMMAND,
     PLANT_SEGMENT_ANGLES,
+    READY,
     STEP_PLAN,
 )
 from gait_contract.topics import MPC_DIAGNOSTICS as MPC_DIAGNOSTICS_TOPIC
@@ -47,7 +50,8 @@ def test_one_plant_state_gives_one_command_prediction_and_diagnostics(node):
     bus.deliver(PLANT_SEGMENT_ANGLES, _state(plan, 0.0))
     (cmd,) = bus.on(MPC_TORQUE_COMMAND.name)
     assert isinstance(cmd, MultiArrayRecord)
-    assert cmd.dims == ((TORQUE_COMMAND.label, 6, 6),) and TORQUE_COMMAND.fields == TORQUES
+    assert cmd.dims[0] == (TORQUE_COMMAND.label, 6, 6) and TORQUE_COMMAND.fields == TORQUES
+    assert cmd.data.size == 6 and command_stamp(cmd) == 0.0   # stamped with its tick
     assert np.all(np.isfinite(cmd.data))
     (pred,) = bus.on(MPC_PREDICTION.name)
     table = pred.as_table()
@@ -63,7 +67,7 @@ def test_one_plant_state_gives_one_command_prediction_and_diagnostics(node):
     assert isinstance(ros, DiagnosticRecord) and ros.name == 'mpc' and ros.level in (0, 1)
     assert dict(ros.values)['solves'] == repr(1.0)
     assert set(ctx.publishers) == {MPC_TORQUE_COMMAND, MPC_PREDICTION, MPC_DIAGNOSTICS_TOPIC,
-                                   DIAGNOSTICS}
+                                   DIAGNOSTICS, READY}
 
 
 def test_a_repeated_stamp_resends_the_command_without_solving(node):
@@ -96,19 +100,25 @@ def test_joint_names_in_any_order_are_mapped_by_name(node):
     np.testing.assert_allclose(pred.as_table()[0, 1:], rec.position)
 
 
-def test_plant_and_mpc_nodes_close_the_loop_on_one_bus():
+@pytest.mark.parametrize('timing', ['lockstep', 'realtime'])
+def test_plant_and_mpc_nodes_close_the_loop_on_one_bus(timing):
     bus = Bus()
-    mpc = MpcNode(FakeContext(MpcNode, bus, FAST))
-    pctx = FakeContext(PlantNode, bus)
+    mpc = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'timing': timing}))
+    pctx = FakeContext(PlantNode, bus, {AWAIT_KEY: 'mpc', 'timing': timing})
     plant = PlantNode(pctx)
     plan = cases.nearby_plan(duration_s=0.2)
     bus.deliver(STEP_PLAN, plan.to_record())
-    (period, tick), = pctx.timers
-    for k in range(1, 25):
-        bus.t = k * period
-        tick()
+    (_, wall_tick), = pctx.wall_timers
+    wall_tick()
+    assert not plant.started and not mpc.ready     # the MPC waits for the announced steps
+    bus.deliver(READY, ready_record('mocap_playback', 0.0, steps=1))
+    assert mpc.ready and [r.name for r in bus.on(READY.name)] == ['mocap_playback', 'mpc']
+    for _ in range(21 if timing == 'realtime' else 1):
+        wall_tick()                  # lockstep: one start, the loop runs on the commands
     assert plant.finished and plant.missed_commands == 0
     assert mpc.mpc.solves == 20 and mpc.mpc.failures == 0
+    stamps = [command_stamp(c) for c in bus.on(MPC_TORQUE_COMMAND.name)]
+    assert stamps == pytest.approx([k * 0.01 for k in range(20)])   # one per tick
     states = bus.on(PLANT_SEGMENT_ANGLES.name)
     assert [s.stamp_s for s in states] == pytest.approx([k * 0.01 for k in range(21)])
     err = states[-1].position - segments_from_coordinates(plan.zT, plan.stance)
@@ -139,10 +149,14 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
     bus = Bus()
     n = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'phases': 'double-support'}))
     assert isinstance(n.mpc, DoubleSupportMpc) and n.settings.solver == 'ipopt'
-    assert (n.mpc.reference is not None) == (n.ds_settings.tracking_weight > 0)
+    assert n.mpc.reference is None and n.ds_settings.tracking_weight > 0
     sch, plans = _default_gait()
     for plan in plans:
         bus.deliver(STEP_PLAN, plan.to_record())
+    # the capture's boundary states come from the playback, on a topic (not the file)
+    for plan in captured_boundary_plans(sch.plans, sch.fd_stance_rates):
+        bus.deliver(CAPTURED_BOUNDARIES, plan.to_record())
+    assert n.mpc.reference is not None
     first = plans[0]
     bus.deliver(PLANT_SEGMENT_ANGLES, _state(first, 0.0))
     (cmd,) = bus.on(MPC_TORQUE_COMMAND.name)

@@ -10,7 +10,15 @@ import pytest
 from gait_contract.joints import SEGMENTS, Stance, segments_from_coordinates, torques_from_inputs
 from gait_contract.layouts import TORQUE_COMMAND
 from gait_contract.records import JointStateRecord, MarkerArrayRecord, MultiArrayRecord, StepPlan
-from gait_contract.topics import MPC_TORQUE_COMMAND, PLANT_MARKERS, PLANT_SEGMENT_ANGLES, STEP_PLAN
+from gait_contract.timing import AWAIT_KEY, DEADLINE_KEY, command_record
+from gait_contract.topics import (
+    CLOCK,
+    MPC_TORQUE_COMMAND,
+    PLANT_MARKERS,
+    PLANT_SEGMENT_ANGLES,
+    RUN_STATUS,
+    STEP_PLAN,
+)
 from gait_model.config import ModelConfig
 from gait_model.double_support import TOE_OFF_LEAD_S
 from gait_plant.plant import Plant
@@ -22,19 +30,28 @@ PLAN0 = StepPlan(0, Stance.RIGHT, 0.0, 0.05, 0.0, Z0, Z0, np.zeros(5), np.zeros(
 PLAN1 = dataclasses.replace(PLAN0, index=1, stance=Stance.LEFT, t_start_s=0.05)
 
 
-def _start(plans=(PLAN0, PLAN1)):
+def _start(plans=(PLAN0, PLAN1), **overrides):
+    """A plant awaiting nobody, its plans delivered and its first wall tick fired (started)."""
     bus = Bus()
-    ctx = FakeContext(PlantNode, bus)
+    ctx = FakeContext(PlantNode, bus, {AWAIT_KEY: '', **overrides})
     node = PlantNode(ctx)
+    assert ctx.timers == []   # the plant drives the clock: no sim-time timer of its own
     for p in plans:
         bus.deliver(STEP_PLAN, p.to_record())
-    (period, tick), = ctx.timers
-    return bus, ctx, node, period, tick
+    (period, wall_tick), = ctx.wall_timers
+    wall_tick()
+    return bus, ctx, node, period, wall_tick
+
+
+def _command(tau, k, period=0.01):
+    return command_record(tau, k * period)
 
 
 def test_initial_state_is_published_at_the_first_step_start():
     bus, _, node, period, _ = _start()
     assert period == pytest.approx(0.01) and node.rate_hz == 100.0
+    assert [c.stamp_s for c in bus.on(CLOCK.name)] == [0.0]   # the clock starts at the step
+    assert [r.message for r in bus.on(RUN_STATUS.name)] == ['waiting', 'running']
     (state,) = bus.on(PLANT_SEGMENT_ANGLES.name)
     assert isinstance(state, JointStateRecord) and state.stamp_s == 0.0
     assert state.names == SEGMENTS
@@ -50,12 +67,9 @@ def test_initial_state_is_published_at_the_first_step_start():
 
 
 def test_held_command_is_integrated_like_the_core_plant():
-    bus, _, node, period, tick = _start()
+    bus, _, node, period, _ = _start()
     w = np.array([1.0, -2.0, 3.0, 4.0, 20.0, 0.0])
-    bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND,
-                                                          torques_from_inputs(w, Stance.RIGHT)))
-    bus.t = period
-    tick()
+    bus.deliver(MPC_TORQUE_COMMAND, _command(torques_from_inputs(w, Stance.RIGHT), 0))
     ref = Plant(ModelConfig().build())
     ref.reset(PLAN0)
     ref.advance(w, period)
@@ -68,21 +82,40 @@ def test_held_command_is_integrated_like_the_core_plant():
 
 
 def test_missed_commands_are_counted_and_the_torque_held():
-    bus, _, node, period, tick = _start()
+    bus, ctx, node, _period, wall_tick = _start()
+    deadline = PlantNode.PARAMETERS[DEADLINE_KEY]
+    wall_tick()                             # within the deadline: the plant waits
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1
     for k in (1, 2, 3):
-        bus.t = k * period
-        tick()
+        bus.wall = k * deadline
+        wall_tick()
     assert node.missed_commands == 3 and len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 4
+    assert [lv for lv, _ in ctx.logs] == ['warn'] * 3
+
+
+def test_a_late_command_is_dropped_and_an_early_one_waits_for_its_tick():
+    bus, _, node, _period, _ = _start()
+    tau = np.arange(1.0, 7.0)
+    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 2))      # early: for tick 2, plant at 0
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1 and node.gate.early == 1
+    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 0))      # tick 0 -> advance to 1
+    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 0))      # late: tick 0 is done
+    assert node.gate.late == 1 and len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 2
+    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 1))      # tick 1, then the early one: 2
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 4 and node.missed_commands == 0
 
 
 def test_stance_changes_at_the_step_boundary_and_publishing_stops_after_the_last_step():
-    bus, _, node, period, tick = _start()
-    for k in range(1, 15):
-        bus.t = k * period
-        tick()
+    bus, _, node, period, _ = _start()
+    for k in range(15):
+        bus.deliver(MPC_TORQUE_COMMAND, _command(np.zeros(6), k))
     states = bus.on(PLANT_SEGMENT_ANGLES.name)
     assert [s.stamp_s for s in states] == pytest.approx([k * 0.01 for k in range(11)])
+    assert [c.stamp_s for c in bus.on(CLOCK.name)] == pytest.approx([k * 0.01 for k in range(11)])
     assert node.finished and node.plant.stance == Stance.LEFT
+    status = bus.on(RUN_STATUS.name)[-1]
+    assert status.message == 'finished' and dict(status.values)['ticks'] == '10'
+    assert node.missed_commands == 0 and node.gate.late == 0
     ref = Plant(ModelConfig().build())
     ref.reset(PLAN0)
     for _ in range(5):
@@ -98,24 +131,64 @@ def test_stance_changes_at_the_step_boundary_and_publishing_stops_after_the_last
 
 
 def test_malformed_commands_and_plans_are_ignored():
-    bus, ctx, node, period, tick = _start()
+    bus, ctx, node, _period, _ = _start()
     bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord(((TORQUE_COMMAND.label, 3, 3),), [1, 2, 3]))
     bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND, np.full(6, np.inf)))
     bus.deliver(STEP_PLAN, MultiArrayRecord.flat(TORQUE_COMMAND, np.zeros(6)))
     assert node.bad_messages == 3 and ctx.logs and all(lv == 'warn' for lv, _ in ctx.logs)
-    bus.t = period
-    tick()
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1   # nothing valid arrived: waiting
+    bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND, np.ones(6)))
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 2   # unstamped: for the tick waited on
     assert np.all(np.isfinite(bus.on(PLANT_SEGMENT_ANGLES.name)[-1].position))
 
 
 def test_nothing_happens_without_plans():
     bus = Bus()
-    ctx = FakeContext(PlantNode, bus)
+    ctx = FakeContext(PlantNode, bus, {AWAIT_KEY: ''})
     node = PlantNode(ctx)
-    (period, tick), = ctx.timers
-    bus.t = period
-    tick()
+    (_period, wall_tick), = ctx.wall_timers
+    wall_tick()
     assert bus.on(PLANT_SEGMENT_ANGLES.name) == [] and not node.started
+
+
+def test_the_clock_waits_for_every_awaited_node_and_the_announced_plans():
+    from gait_contract.timing import ready_record
+    from gait_contract.topics import READY
+
+    bus = Bus()
+    ctx = FakeContext(PlantNode, bus)     # default: the four other nodes of the graph
+    node = PlantNode(ctx)
+    bus.deliver(STEP_PLAN, PLAN0.to_record())
+    (_, wall_tick), = ctx.wall_timers
+    for name in ('mocap_playback', 'reference', 'mpc'):
+        extra = {'steps': 2} if name == 'mocap_playback' else {}
+        bus.deliver(READY, ready_record(name, 0.0, **extra))
+        wall_tick()
+        assert not node.started
+    bus.deliver(READY, ready_record('recorder', 0.0))
+    bus.publishers[MPC_TORQUE_COMMAND.name] = 1
+    wall_tick()
+    assert not node.started                # one of two announced plans
+    bus.deliver(STEP_PLAN, PLAN1.to_record())
+    wall_tick()
+    assert not node.started                # nobody subscribes to the state yet
+    bus.subs.setdefault(PLANT_SEGMENT_ANGLES.name, []).append(lambda r: None)
+    wall_tick()
+    assert node.started and len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1
+
+
+def test_realtime_ticks_on_the_wall_clock_with_the_newest_command():
+    bus, _, node, _period, wall_tick = _start(timing='realtime')
+    tau = np.arange(1.0, 7.0)
+    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 0))   # for tick 0
+    bus.deliver(MPC_TORQUE_COMMAND, _command(2 * tau, 1))   # for tick 1: waits
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1   # nobody waits for commands...
+    wall_tick()                                              # ...the wall clock ticks
+    wall_tick()
+    wall_tick()                                              # tick 2: no command, held
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 4
+    assert node.missed_commands == 1
+    np.testing.assert_allclose(node.gate.last, 2 * tau)
 
 
 # -- phases=double-support ------------------------------------------------------------------
@@ -148,18 +221,18 @@ def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strike
     assert default.plant.toe_off_lead_s == TOE_OFF_LEAD_S > 0   # the MPC's default too
     bus = Bus()
     # (these short plans leave toe off 20 ms after each start: the toe is released on time)
-    ctx = FakeContext(PlantNode, bus, {'phases': 'double-support', TOE_OFF_LEAD_KEY: 0.0})
+    ctx = FakeContext(PlantNode, bus, {'phases': 'double-support', TOE_OFF_LEAD_KEY: 0.0,
+                                       AWAIT_KEY: ''})
     node = PlantNode(ctx)
     assert isinstance(node.plant, DoubleSupportPlant) and DIAGNOSTICS in ctx.publishers
     assert node.plant.toe_off_lead_s == 0.0
     for p in (first, second):
         bus.deliver(STEP_PLAN, p.to_record())
-    (period, tick), = ctx.timers
+    (period, wall_tick), = ctx.wall_timers
+    wall_tick()
     tau = torques_from_inputs(np.array([5.0, -3.0, 2.0, 4.0, -20.0, -15.0]), first.stance)
-    for k in range(1, 12):
-        bus.deliver(MPC_TORQUE_COMMAND, MultiArrayRecord.flat(TORQUE_COMMAND, tau))
-        bus.t = k * period
-        tick()
+    for k in range(11):
+        bus.deliver(MPC_TORQUE_COMMAND, _command(tau, k))
     assert node.finished
     # the oracle: the core plant driven by hand, the heel strike given the new step's plan
     ref = DoubleSupportPlant(ModelConfig().build(), foot=foot)

@@ -34,6 +34,7 @@ from gait_contract.records import (
 )
 from gait_contract.topics import (
     ALL_TOPICS,
+    CAPTURED_BOUNDARIES,
     DIAGNOSTIC_ARRAY,
     DIAGNOSTICS,
     FLOAT64_MULTI_ARRAY,
@@ -41,6 +42,7 @@ from gait_contract.topics import (
     MARKER_ARRAY,
     MPC_PREDICTION,
     MPC_TORQUE_COMMAND,
+    RUN_STATUS,
     STEP_PLAN,
     Topic,
 )
@@ -82,6 +84,11 @@ def sample_record(topic: Topic, i: int) -> Any:
     if topic == DIAGNOSTICS:
         return DiagnosticRecord(t, 'mpc', i % 4, f'solve {i}', 'gait_mpc',
                                 (('solve_ms', f'{i * 0.5:.1f}'), ('iterations', str(i))))
+    if topic == CAPTURED_BOUNDARIES:
+        return StepPlan(i, Stance(i % 2), t, 0.5, t + 0.1, *rng.normal(size=(4, 5))).to_record()
+    if topic == RUN_STATUS:
+        return DiagnosticRecord(t, 'run', 0, 'running', 'gait_plant',
+                                (('timing', 'lockstep'), ('held_commands', str(i))))
     raise AssertionError(topic)
 
 
@@ -196,6 +203,7 @@ def test_metadata_yaml(bag: dict[str, Any]) -> None:
     assert info['files'][0]['path'] == 'run_bag.mcap'
     assert info['files'][0]['message_count'] == len(bag['written'])
     assert info['custom_data'] == {**METADATA, 'realtime_factor': '12.5'}
+    assert info['ros_distro'] == 'jazzy'   # the message definitions' distro, not 'rosbags'
     want = counts(bag['written'])
     topics = {t['topic_metadata']['name']: t for t in info['topics_with_message_count']}
     assert list(topics) == [t.name for t in ALL_TOPICS]
@@ -254,7 +262,18 @@ def test_mcap_schemas_channels_statistics_and_rosbag2_record(bag: dict[str, Any]
     assert [m.name for m in metadata] == ['rosbag2']
     assert set(metadata[0].metadata) == {'serialized_metadata'}
     serialized = yaml.safe_load(metadata[0].metadata['serialized_metadata'])
-    assert serialized == _info(bag)
+    assert serialized == _info(bag) and serialized['ros_distro'] == 'jazzy'
+
+
+def test_the_running_distro_is_written(tmp_path: Path) -> None:
+    with BagWriter(tmp_path / 'bag', ros_distro='rolling') as writer:
+        writer.add_topic(STEP_PLAN)
+    info = yaml.safe_load((tmp_path / 'bag' / 'metadata.yaml').read_text('utf8'))
+    assert info['rosbag2_bagfile_information']['ros_distro'] == 'rolling'
+    (mcap_path,) = (tmp_path / 'bag').glob('*.mcap')
+    with mcap_path.open('rb') as stream:
+        (meta,) = make_reader(stream).iter_metadata()
+    assert yaml.safe_load(meta.metadata['serialized_metadata'])['ros_distro'] == 'rolling'
 
 
 def _records(path: Path) -> list[tuple[int, Any]]:

@@ -20,6 +20,8 @@ from gait_contract.topics import (
     JOINT_STATE,
     MPC_TORQUE_COMMAND,
     PLANT_SEGMENT_ANGLES,
+    READY,
+    RUN_STATUS,
     Topic,
 )
 from gait_record.bag import BagExistsError, bag_metadata, read_bag
@@ -34,20 +36,49 @@ class FakeContext:
         self.name = RecorderNode.NAME
         self.params = {**RecorderNode.PARAMETERS, **overrides}
         self.raw: dict[str, Callable[[bytes, int], None]] = {}
+        self.decoded: dict[str, Callable[[Any], None]] = {}
+        self.published: list[tuple[str, Any]] = []
+        self.wall_timers: list[Callable[[], None]] = []
         self.logs: list[tuple[str, str]] = []
+        self.wall = 0.0
+        self.publishers = 0
+        self.shutdown = False
 
     def create_publisher(self, topic: Topic) -> Any:
-        raise AssertionError('the recorder publishes nothing')
+        assert topic == READY, 'the recorder publishes only its readiness'
+        ctx = self
+
+        class _Pub:
+            def publish(self, record: Any) -> None:
+                ctx.published.append((topic.name, record))
+
+        return _Pub()
 
     def create_subscription(self, topic: Topic, callback: Any) -> None:
-        raise AssertionError('the recorder takes serialized messages only')
+        assert topic == RUN_STATUS, 'the recorder decodes only the run status'
+        self.decoded[topic.name] = callback
 
     def create_raw_subscription(self, topic: Topic, callback: Callable[[bytes, int], None]) -> None:
         assert topic.name not in self.raw
         self.raw[topic.name] = callback
 
     def create_timer(self, period_s: float, callback: Any) -> None:
-        raise AssertionError('the recorder needs no timer')
+        raise AssertionError('the recorder needs no sim-time timer')
+
+    def create_wall_timer(self, period_s: float, callback: Any) -> None:
+        self.wall_timers.append(callback)
+
+    def wall_s(self) -> float:
+        return self.wall
+
+    def publisher_count(self, topic: Topic) -> int:
+        return self.publishers
+
+    def subscription_count(self, topic: Topic) -> int:
+        return 0
+
+    def request_shutdown(self) -> None:
+        self.shutdown = True
 
     def now_s(self) -> float:
         return 0.0
@@ -61,7 +92,8 @@ class FakeContext:
 
 def test_declares_its_name_and_parameters() -> None:
     assert RecorderNode.NAME == 'recorder'
-    assert set(RecorderNode.PARAMETERS) == {'output_dir', 'chunk_size', 'metadata_json'}
+    assert set(RecorderNode.PARAMETERS) == {'output_dir', 'chunk_size', 'metadata_json',
+                                            'end_grace_s'}
     assert RecorderNode.PARAMETERS['output_dir'] == 'bag'
 
 

@@ -19,7 +19,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gait_contract.topics import ALL_TOPICS, LATCHED, RELIABLE, STEP_PLAN, QosProfile
+from gait_contract.topics import (
+    ALL_TOPICS,
+    CAPTURED_BOUNDARIES,
+    LATCHED,
+    READY,
+    RELIABLE,
+    RUN_STATUS,
+    STEP_PLAN,
+    QosProfile,
+)
 from gait_ros.qos import qos_settings
 from gait_ros.types import RclpyTypes
 
@@ -148,7 +157,8 @@ def test_qos_mapping_of_the_contract_profiles() -> None:
         qos_settings(QosProfile(depth=0))
     latched = [t.name for t in ALL_TOPICS if qos_settings(t.qos)['durability'] ==
                'TRANSIENT_LOCAL']
-    assert latched == [STEP_PLAN.name]
+    assert latched == [STEP_PLAN.name, CAPTURED_BOUNDARIES.name, RUN_STATUS.name]
+    assert qos_settings(READY.qos)['durability'] == 'TRANSIENT_LOCAL'   # the start protocol
 
 
 def test_rclpy_flavour_array_conventions() -> None:

@@ -3,7 +3,8 @@
 No rclpy here: the stand-in is an object passed in (not an importable ``rclpy``), with the
 Node methods the adapter calls, and the message flavour is swapped for rosbags' so that
 records really go through ``to_message``/``from_message`` and CDR. What this checks is the
-adapter's own logic (run clock, timer gating, conversions, raw receive time, parameters).
+adapter's own logic (sim-time run clock, wall timers, graph counts, conversions, raw receive
+time, parameters, shutdown request).
 """
 
 from __future__ import annotations
@@ -54,14 +55,17 @@ class StubNode:
     def create_publisher(self, msg_cls: type, topic: str, qos: Any) -> Any:
         sent: list[Any] = []
         self.publishers.append((msg_cls, topic, qos, sent))
-        return SimpleNamespace(publish=sent.append)
+        return SimpleNamespace(publish=sent.append, get_subscription_count=lambda: 3)
+
+    def count_publishers(self, topic: str) -> int:
+        return {PLANT_SEGMENT_ANGLES.name: 1}.get(topic, 0)
 
     def create_subscription(self, msg_cls: type, topic: str, callback: Any, qos: Any, *,
                             raw: bool = False) -> None:
         self.subscriptions.append((msg_cls, topic, callback, qos, raw))
 
-    def create_timer(self, period: float, callback: Any) -> None:
-        self.timers.append((period, callback))
+    def create_timer(self, period: float, callback: Any, clock: Any = None) -> None:
+        self.timers.append((period, callback, clock))
 
 
 @pytest.fixture(autouse=True)
@@ -70,38 +74,40 @@ def rosbags_flavour(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setattr(adapter, 'to_rclpy_qos', qos_settings)
 
 
-START = 1_700_000_000_000_000_000
-
-
 def test_run_clock_timers_and_parameters() -> None:
-    node = StubNode({'rate_hz': 50.0, adapter.RUN_START: START}, now_ns=START - 2_000_000_000)
+    node = StubNode({'rate_hz': 50.0}, now_ns=0)   # sim time before the plant's first /clock
     ctx = adapter.RosContext(node, {'rate_hz': 100.0, 'label': 'x'})
-    assert node.declared == {'rate_hz': 50.0, 'label': 'x', adapter.RUN_START: START}
+    assert node.declared == {'rate_hz': 50.0, 'label': 'x'}   # no adapter parameter any more
     assert (ctx.parameter('rate_hz'), ctx.parameter('label')) == (50.0, 'x')
-    assert ctx.now_s() == -2.0
+    assert ctx.now_s() == 0.0
     ticks: list[float] = []
     ctx.create_timer(0.01, lambda: ticks.append(ctx.now_s()))
-    (period, tick), = node.timers
-    assert period == 0.01
-    tick()                                  # before the run start: skipped
-    node.now_ns = START + 10_000_000
+    (period, tick, clock), = node.timers
+    assert period == 0.01 and clock is None   # the node's own (ROS, sim-time) clock
+    node.now_ns = 10_000_000                  # the plant published /clock = 0.01 s
     tick()
     assert ticks == [0.01]
     ctx.log('warn', 'careful')
     assert node.logged == [('warning', 'careful')]
 
 
-def test_run_start_defaults_to_node_creation() -> None:
-    node = StubNode({}, now_ns=START)
+def test_graph_counts_and_shutdown_request() -> None:
+    node = StubNode({}, now_ns=0)
     ctx = adapter.RosContext(node, {})
-    node.now_ns = START + 1_500_000_000
-    assert ctx.now_s() == 1.5
-    with pytest.raises(ValueError, match=adapter.RUN_START):
-        adapter.RosContext(StubNode({}, START), {adapter.RUN_START: 0})
+    assert ctx.subscription_count(PLANT_SEGMENT_ANGLES) == 0   # no publisher of ours yet
+    ctx.create_publisher(PLANT_SEGMENT_ANGLES)
+    assert ctx.subscription_count(PLANT_SEGMENT_ANGLES) == 3
+    assert ctx.publisher_count(PLANT_SEGMENT_ANGLES) == 1
+    assert ctx.publisher_count(STEP_PLAN) == 0
+    assert not ctx.shutdown_requested
+    ctx.request_shutdown()
+    assert ctx.shutdown_requested
+    t0 = ctx.wall_s()
+    assert ctx.wall_s() >= t0
 
 
 def test_publish_subscribe_and_raw_go_through_real_conversions() -> None:
-    node = StubNode({adapter.RUN_START: START}, now_ns=START - 1)
+    node = StubNode({}, now_ns=0)
     ctx = adapter.RosContext(node, {})
     pub = ctx.create_publisher(PLANT_SEGMENT_ANGLES)
     record = JointStateRecord(0.25, ('trunk',), [0.1], [0.2], [0.3])
@@ -125,7 +131,7 @@ def test_publish_subscribe_and_raw_go_through_real_conversions() -> None:
     assert got[0].stamp_s == 0.25 and np.array_equal(got[0].effort, [0.3])
     cdr = serialize(msg, PLANT_SEGMENT_ANGLES.msg_type)
     raw_callback(memoryview(cdr))           # before the start: receive time 0
-    node.now_ns = START + 42
+    node.now_ns = 42
     raw_callback(cdr)
     assert raw == [(cdr, 0), (cdr, 42)]
     assert all(isinstance(data, bytes) for data, _ in raw)

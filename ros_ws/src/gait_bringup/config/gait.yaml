@@ -115,6 +115,7 @@ mpc:
     phases: seed
     double_support:
       reference: fd
+    timing: lockstep
 plant:
   ros__parameters:
     subject:
@@ -137,8 +138,13 @@ plant:
     mpc:
       double_support:
         toe_off_lead_s: 0.06
+    timing: lockstep
+    clock:
+      deadline_s: 5.0
+      await_nodes: mocap_playback,reference,mpc,recorder
 recorder:
   ros__parameters:
     output_dir: bag
     chunk_size: 262144
     metadata_json: ''
+    end_grace_s: 0.5

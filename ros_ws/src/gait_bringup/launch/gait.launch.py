@@ -3,28 +3,36 @@
     ros2 launch gait_bringup gait.launch.py mocap_file:=/data/walk.bvh output_dir:=/runs/bag
     ros2 launch gait_bringup gait.launch.py phases:=double-support
 
-Arguments: ``params_file`` (default: this package's ``config/gait.yaml``), ``start_delay_s``,
-and those of ``ARGUMENTS``: ``mocap_file`` (BVH/C3D), ``output_dir`` (the recorder's bag
-directory), ``mode`` (``predictive``/``tracking``), ``phases`` (``seed``/``double-support``,
+Arguments: ``params_file`` (default: this package's ``config/gait.yaml``) and those of
+``ARGUMENTS``: ``mocap_file`` (BVH/C3D), ``output_dir`` (the recorder's bag directory),
+``mode`` (``predictive``/``tracking``), ``phases`` (``seed``/``double-support``,
 ``gait_contract.schedule.PHASES``: the playback's plans, the reference, the MPC and the
-plant switch together). A non-empty one overrides the YAML for every node that declares that
+plant switch together), ``timing`` (``lockstep``/``realtime``, ``gait_contract.timing``:
+the plant and the MPC). A non-empty one overrides the YAML for every node that declares that
 parameter; empty keeps the YAML's value. With a ``mocap_file``, the subject's height and
 thigh/shin lengths come from its skeleton (as ``gait-sim run --mocap`` does).
 
-Every node also gets ``run_start_ns`` (the rclpy adapter's parameter): the ROS time of run
-time 0, ``start_delay_s`` after the launch, the same for all five, so that they share one run
-clock as in the local runtime (the delay lets every node start and the latched step plans
-arrive first).
+Timing (DESIGN 6a): every node runs on the plant's ``/clock`` (``use_sim_time``, set by the
+adapter). There is no start delay: the plant starts the clock once every other node has
+said on ``/gait/ready`` that it is ready (subscriptions matched, MPC presolved). After the last
+step the recorder finishes its bag and exits; its exit shuts the launch down, so
+``ros2 launch`` ends by itself with exit code 0.
 """
 
 from __future__ import annotations
 
 import os
-import time
 
 from ament_index_python.packages import get_package_share_directory
 from launch import LaunchDescription
-from launch.actions import DeclareLaunchArgument, OpaqueFunction
+from launch.actions import (
+    DeclareLaunchArgument,
+    EmitEvent,
+    OpaqueFunction,
+    RegisterEventHandler,
+)
+from launch.event_handlers import OnProcessExit
+from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
@@ -52,14 +60,16 @@ ARGUMENTS = {
     'phases': ('', 'phases', ('mocap_playback', 'reference', 'mpc', 'plant'),
                'seed (single support only, the seed\'s model) or double-support (each step '
                'starts in double support until toe off); empty: the YAML\'s (seed)'),
+    'timing': ('', 'timing', ('mpc', 'plant'),
+               'lockstep (sim time, the plant waits for each command: the walk of '
+               '`gait-sim run`) or realtime (wall-clock ticks, nobody waits); empty: the '
+               'YAML\'s (lockstep)'),
 }
 
 
 def _nodes(context, *_args, **_kwargs):
     params_file = LaunchConfiguration('params_file').perform(context)
     values = {arg: LaunchConfiguration(arg).perform(context) for arg in ARGUMENTS}
-    delay_s = float(LaunchConfiguration('start_delay_s').perform(context))
-    run_start_ns = time.time_ns() + round(delay_s * 1e9)
     # With a capture, the subject's height and segment lengths come from its skeleton, for
     # every node with a model, exactly as `gait-sim run --mocap` does.
     subject = subject_parameters(values['mocap_file']) if values['mocap_file'] else {}
@@ -69,10 +79,13 @@ def _nodes(context, *_args, **_kwargs):
                      if name in nodes and values[arg] != ''}
         if name in MODEL_NODES:
             overrides.update(subject)
-        overrides['run_start_ns'] = run_start_ns
-        actions.append(Node(
-            package=package, executable=executable, name=name, output='screen',
-            parameters=[params_file, overrides]))
+        node = Node(package=package, executable=executable, name=name, output='screen',
+                    parameters=[params_file, overrides])
+        actions.append(node)
+        if name == 'recorder':   # the run is over when the recorder has closed its bag
+            actions.append(RegisterEventHandler(OnProcessExit(
+                target_action=node,
+                on_exit=[EmitEvent(event=Shutdown(reason='the run finished'))])))
     return actions
 
 
@@ -82,8 +95,6 @@ def generate_launch_description():
     arguments = [
         DeclareLaunchArgument('params_file', default_value=default_params,
                               description='ROS 2 parameter file for the five nodes'),
-        DeclareLaunchArgument('start_delay_s', default_value='5.0',
-                              description='run time 0 is this long after the launch (s)'),
     ]
     arguments += [DeclareLaunchArgument(arg, default_value=default, description=text)
                   for arg, (default, _, _, text) in ARGUMENTS.items()]

@@ -24,6 +24,7 @@ Mapping (type names are ROS 2 names, e.g. ``sensor_msgs/msg/JointState``):
 * ``DiagnosticRecord`` <-> ``diagnostic_msgs/msg/DiagnosticArray`` with one
   ``DiagnosticStatus`` (``level`` is a ``byte``; ``values`` are ``KeyValue`` pairs).
   Reading takes the first status; an array without status is a ``ValueError``.
+* ``ClockRecord`` <-> ``rosgraph_msgs/msg/Clock`` (``clock`` from ``stamp_s``).
 
 Messages are built to be read, not modified: the message classes of a flavour are looked up
 once, and the constant sub-messages of a ``Marker`` (identity pose, zero lifetime, the empty
@@ -42,13 +43,20 @@ from typing import Any, Protocol
 import numpy as np
 
 from gait_contract.records import (
+    ClockRecord,
     DiagnosticRecord,
     JointStateRecord,
     LineStrip,
     MarkerArrayRecord,
     MultiArrayRecord,
 )
-from gait_contract.topics import DIAGNOSTIC_ARRAY, FLOAT64_MULTI_ARRAY, JOINT_STATE, MARKER_ARRAY
+from gait_contract.topics import (
+    CLOCK_TYPE,
+    DIAGNOSTIC_ARRAY,
+    FLOAT64_MULTI_ARRAY,
+    JOINT_STATE,
+    MARKER_ARRAY,
+)
 
 __all__ = [
     'SUPPORTED_TYPES',
@@ -61,7 +69,8 @@ __all__ = [
     'to_message',
 ]
 
-Record = JointStateRecord | MultiArrayRecord | MarkerArrayRecord | DiagnosticRecord
+Record = (JointStateRecord | MultiArrayRecord | MarkerArrayRecord | DiagnosticRecord
+          | ClockRecord)
 """Any record a contract topic carries."""
 
 TIME = 'builtin_interfaces/msg/Time'
@@ -251,11 +260,17 @@ def _diagnostic_array(record: DiagnosticRecord, fl: _Flavour) -> Any:
     return fl.cls(DIAGNOSTIC_ARRAY)(header=fl.header(record.stamp_s, ''), status=[status])
 
 
+def _clock(record: ClockRecord, fl: _Flavour) -> Any:
+    sec, nanosec = stamp_to_time(record.stamp_s)
+    return fl.cls(CLOCK_TYPE)(clock=fl.cls(TIME)(sec=sec, nanosec=nanosec))
+
+
 _TO_MESSAGE: dict[str, tuple[type, Callable[[Any, _Flavour], Any]]] = {
     JOINT_STATE: (JointStateRecord, _joint_state),
     FLOAT64_MULTI_ARRAY: (MultiArrayRecord, _multi_array),
     MARKER_ARRAY: (MarkerArrayRecord, _marker_array),
     DIAGNOSTIC_ARRAY: (DiagnosticRecord, _diagnostic_array),
+    CLOCK_TYPE: (ClockRecord, _clock),
 }
 
 SUPPORTED_TYPES: frozenset[str] = frozenset(_TO_MESSAGE)
@@ -283,7 +298,7 @@ def check_record(record: Record, msg_type: str) -> None:
         raise TypeError(f'{msg_type} needs a {record_cls.__name__}, got {type(record).__name__}')
     if isinstance(record, DiagnosticRecord):
         _check_level(record.level)
-    if isinstance(record, JointStateRecord | DiagnosticRecord) or (
+    if isinstance(record, JointStateRecord | DiagnosticRecord | ClockRecord) or (
             isinstance(record, MarkerArrayRecord) and record.strips):
         stamp_to_time(record.stamp_s)
 
@@ -368,11 +383,16 @@ def _diagnostic_record(msg: Any) -> DiagnosticRecord:
     )
 
 
+def _clock_record(msg: Any) -> ClockRecord:
+    return ClockRecord(stamp_s=time_to_stamp(msg.clock.sec, msg.clock.nanosec))
+
+
 _FROM_MESSAGE: dict[str, Callable[[Any], Record]] = {
     JOINT_STATE: _joint_state_record,
     FLOAT64_MULTI_ARRAY: _multi_array_record,
     MARKER_ARRAY: _marker_array_record,
     DIAGNOSTIC_ARRAY: _diagnostic_record,
+    CLOCK_TYPE: _clock_record,
 }
 
 

@@ -45,8 +45,27 @@ class NodeContext(Protocol):
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> None:
         """Call ``callback()`` every ``period_s`` seconds of the runtime clock."""
 
+    def create_wall_timer(self, period_s: float, callback: Callable[[], None]) -> None:
+        """Call ``callback()`` every ``period_s`` seconds of wall (steady) time.
+
+        For deadlines and readiness polls, which must not wait for sim time. In the local
+        runtime wall time is simulated too: it passes only while the graph is idle.
+        """
+
+    def wall_s(self) -> float:
+        """Steady wall-clock time (s, arbitrary origin), the clock of ``create_wall_timer``."""
+
+    def subscription_count(self, topic: Topic) -> int:
+        """Subscriptions matched with this node's publisher on ``topic``."""
+
+    def publisher_count(self, topic: Topic) -> int:
+        """Publishers of ``topic`` in the graph."""
+
+    def request_shutdown(self) -> None:
+        """This node has finished its work: its process may exit (``close()`` still runs)."""
+
     def now_s(self) -> float:
-        """Current time of the runtime clock (s)."""
+        """Current time of the runtime clock (s): the run time of the plant's ``/clock``."""
 
     def parameter(self, name: str) -> Any:
         """Value of a declared parameter (declared from the node's ``PARAMETERS``)."""

@@ -2,7 +2,8 @@
 
 ``JointStateRecord`` <-> ``sensor_msgs/JointState``, ``MultiArrayRecord`` <->
 ``std_msgs/Float64MultiArray``, ``MarkerArrayRecord`` <-> ``visualization_msgs/MarkerArray``,
-``DiagnosticRecord`` <-> ``diagnostic_msgs/DiagnosticArray`` (one status). ``StepPlan`` is the
+``DiagnosticRecord`` <-> ``diagnostic_msgs/DiagnosticArray`` (one status), ``ClockRecord`` <->
+``rosgraph_msgs/Clock``. ``StepPlan`` is the
 typed view of a ``/gait/step_plan`` array. Times are float seconds of the run clock; integer
 nanoseconds appear only at the ROS and bag edge.
 """
@@ -18,6 +19,7 @@ from gait_contract.joints import N_COORDINATES, Stance
 from gait_contract.layouts import STEP_PLAN, ArrayLayout
 
 __all__ = [
+    'ClockRecord',
     'DiagnosticRecord',
     'JointStateRecord',
     'LineStrip',
@@ -109,6 +111,13 @@ class MarkerArrayRecord:
     stamp_s: float
     strips: tuple[LineStrip, ...]
     frame_id: str = 'world'
+
+
+@dataclass(frozen=True)
+class ClockRecord:
+    """``rosgraph_msgs/Clock``: the run time of the simulation (s)."""
+
+    stamp_s: float
 
 
 @dataclass(frozen=True)

@@ -11,6 +11,10 @@ from typing import NamedTuple
 
 __all__ = [
     'ALL_TOPICS',
+    'CAPTURED_BOUNDARIES',
+    'CLOCK',
+    'CLOCK_TYPE',
+    'CONTROL_TOPICS',
     'DIAGNOSTICS',
     'DIAGNOSTIC_ARRAY',
     'FLOAT64_MULTI_ARRAY',
@@ -25,8 +29,10 @@ __all__ = [
     'PLANT_MARKERS',
     'PLANT_SEGMENT_ANGLES',
     'QosProfile',
+    'READY',
     'REFERENCE_SEGMENT_ANGLES',
     'RELIABLE',
+    'RUN_STATUS',
     'STEP_PLAN',
     'Topic',
     'topic_by_name',
@@ -36,6 +42,7 @@ JOINT_STATE = 'sensor_msgs/msg/JointState'
 FLOAT64_MULTI_ARRAY = 'std_msgs/msg/Float64MultiArray'
 MARKER_ARRAY = 'visualization_msgs/msg/MarkerArray'
 DIAGNOSTIC_ARRAY = 'diagnostic_msgs/msg/DiagnosticArray'
+CLOCK_TYPE = 'rosgraph_msgs/msg/Clock'
 
 
 class QosProfile(NamedTuple):
@@ -52,6 +59,8 @@ class QosProfile(NamedTuple):
 RELIABLE = QosProfile()
 LATCHED = QosProfile(depth=100, transient_local=True)
 """The step plan: every step's plan stays available to late-joining subscribers."""
+LATCHED_LAST = QosProfile(depth=1, transient_local=True)
+"""A state: late joiners get the newest message of each publisher."""
 
 
 class Topic(NamedTuple):
@@ -96,6 +105,19 @@ PLANT_MARKERS = Topic(
 MOCAP_MARKERS = Topic(
     '/mocap/markers', MARKER_ARRAY, RELIABLE, 'mocap_playback',
     'Stick figure of the capture, world frame REP-103, m.')
+CAPTURED_BOUNDARIES = Topic(
+    '/gait/captured_boundaries', FLOAT64_MULTI_ARRAY, LATCHED, 'mocap_playback',
+    'Per step, the capture\'s own heel-strike states with finite-difference rates (layout '
+    'STEP_PLAN, boundary values only), transient-local.')
+RUN_STATUS = Topic(
+    '/gait/run_status', DIAGNOSTIC_ARRAY, LATCHED_LAST, 'plant',
+    'The run: waiting, running or finished, timing mode, ticks, held and late commands.')
+CLOCK = Topic(
+    '/clock', CLOCK_TYPE, RELIABLE, 'plant',
+    'Run time (s) of the plant\'s current tick; every node runs with use_sim_time.')
+READY = Topic(
+    '/gait/ready', DIAGNOSTIC_ARRAY, LATCHED_LAST, '',
+    'One status per node once it is ready (subscriptions matched, solver presolved).')
 
 ALL_TOPICS: tuple[Topic, ...] = (
     MOCAP_SEGMENT_ANGLES,
@@ -108,9 +130,15 @@ ALL_TOPICS: tuple[Topic, ...] = (
     PLANT_SEGMENT_ANGLES,
     PLANT_MARKERS,
     MOCAP_MARKERS,
+    CAPTURED_BOUNDARIES,
+    RUN_STATUS,
 )
+"""The topics of the run, recorded in every bag (``/clock`` and ``/gait/ready`` are not)."""
 
-_BY_NAME = {t.name: t for t in ALL_TOPICS}
+CONTROL_TOPICS: tuple[Topic, ...] = (CLOCK, READY)
+"""The start and clock protocol of ``gait_contract.timing``."""
+
+_BY_NAME = {t.name: t for t in ALL_TOPICS + CONTROL_TOPICS}
 
 
 def topic_by_name(name: str) -> Topic:

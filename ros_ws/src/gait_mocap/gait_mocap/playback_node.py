@@ -6,6 +6,10 @@ publishes every step plan once on ``/gait/step_plan`` (transient-local, so late 
 get them). A timer at the output rate then publishes, for every sample of the simulated window
 whose run-clock stamp has been reached, ``/mocap/segment_angles`` (position rad, velocity
 rad/s, names ``SEGMENTS``) and, if ``publish_markers``, a ``/mocap/markers`` stick figure.
+It also publishes, latched, ``/gait/captured_boundaries``: per step the capture's own
+heel-strike states with their finite-difference rates (``captured_boundary_plans``; boundary
+values only), which the double-support MPC's reference needs, so that no other node opens the
+capture file, and ``/gait/ready`` with the number of steps (``steps``), once all is sent.
 The run clock is the runtime clock minus its value at construction; run time 0 is the first
 step's heel strike (mocap time ``schedule.t0_s``). After the window it publishes nothing.
 
@@ -30,8 +34,16 @@ from gait_contract.errors import ConfigError, GaitInputError
 from gait_contract.node_api import NodeContext
 from gait_contract.records import StepPlan
 from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
-from gait_contract.topics import MOCAP_MARKERS, MOCAP_SEGMENT_ANGLES, STEP_PLAN
+from gait_contract.timing import ready_record
+from gait_contract.topics import (
+    CAPTURED_BOUNDARIES,
+    MOCAP_MARKERS,
+    MOCAP_SEGMENT_ANGLES,
+    READY,
+    STEP_PLAN,
+)
 from gait_mocap.playback import Playback, double_support_plans, load_schedule
+from gait_mocap.steps import captured_boundary_plans
 from gait_model.config import ModelConfig
 from gait_model.double_support import FOOT_PARAMETERS, foot_geometry
 
@@ -103,12 +115,19 @@ class PlaybackNode:
         plan_pub = ctx.create_publisher(STEP_PLAN)
         for plan in self.plans:
             plan_pub.publish(plan.to_record())
+        self.captured_boundaries = captured_boundary_plans(self.schedule.plans,
+                                                           self.schedule.fd_stance_rates)
+        boundary_pub = ctx.create_publisher(CAPTURED_BOUNDARIES)
+        for plan in self.captured_boundaries:
+            boundary_pub.publish(plan.to_record())
         self._next = 0
         self._closed = False
         ctx.log('info', f'mocap playback: {self.kinematics.source}, {len(self.plans)} steps, '
                         f'{self.playback.n_samples} samples at {1.0 / self.playback.period_s:g} Hz'
                         f', phases={self.phases}')
         ctx.create_timer(self.playback.period_s, self._tick)
+        ctx.create_publisher(READY).publish(
+            ready_record(self.NAME, 0.0, steps=len(self.plans)))
 
     def _tick(self) -> None:
         if self._closed or self._next >= self.playback.n_samples:

@@ -45,7 +45,9 @@ ankle at a step's start, and the landing ankle 2.2-4.6 cm above the stance ankle
 
 from __future__ import annotations
 
+import dataclasses
 import itertools
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -60,6 +62,7 @@ from gait_mocap.segments import SagittalKinematics, smoothed_derivative
 __all__ = [
     'KNEE_RATE_MARGIN',
     'StepSchedule',
+    'captured_boundary_plans',
     'find_steps',
     'model_hip_velocity',
     'pinned_stance_rates',
@@ -312,3 +315,21 @@ def plan_steps(
         n_available=len(steps),
         notes=tuple(notes),
     )
+
+
+def captured_boundary_plans(plans: Sequence[StepPlan],
+                            fd_stance_rates: NDArray[np.float64]) -> tuple[StepPlan, ...]:
+    """``plans`` with the captured finite-difference stance rates at both ends.
+
+    H2's plans carry pinned-foot stance rates (``dalpha1, dbeta1``); this puts back the
+    capture's own rates there (``fd_stance_rates`` (k, 2, 2): (start, end) x
+    ``(dalpha1, dbeta1)``, rad/s), e.g. for ``boundary_reference``.
+    """
+    out = []
+    for k, plan in enumerate(plans):
+        dz0 = np.array(plan.dz0, dtype=float)
+        dzT = np.array(plan.dzT, dtype=float)
+        dz0[[1, 3]] = fd_stance_rates[k, 0]
+        dzT[[1, 3]] = fd_stance_rates[k, 1]
+        out.append(dataclasses.replace(plan, dz0=dz0, dzT=dzT))
+    return tuple(out)

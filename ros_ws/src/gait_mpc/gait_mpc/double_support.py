@@ -64,6 +64,7 @@ from gait_contract.joints import (
 from gait_contract.layouts import SolveStatus
 from gait_contract.records import StepPlan
 from gait_contract.schedule import quantise_plans, step_ticks
+from gait_mocap.steps import captured_boundary_plans
 from gait_model.double_support import (
     LANDINGS,
     TOE_OFF_LEAD_S,
@@ -286,23 +287,6 @@ def phase_target(plan: StepPlan, next_plan: StepPlan | None, mode: str = 'next_s
         raise ValueError(f'unknown target mode {mode!r}')
     return dataclasses.replace(plan, dzT=relabel(np.asarray(next_plan.dz0, dtype=float)))
 
-
-def captured_boundary_plans(plans: Sequence[StepPlan],
-                            fd_stance_rates: NDArray[np.float64]) -> tuple[StepPlan, ...]:
-    """``plans`` with the captured finite-difference stance rates at both ends.
-
-    H2's plans carry pinned-foot stance rates (``dalpha1, dbeta1``); this puts back the
-    capture's own rates there (``fd_stance_rates`` (k, 2, 2): (start, end) x
-    ``(dalpha1, dbeta1)``, rad/s), e.g. for ``boundary_reference``.
-    """
-    out = []
-    for k, plan in enumerate(plans):
-        dz0 = np.array(plan.dz0, dtype=float)
-        dzT = np.array(plan.dzT, dtype=float)
-        dz0[[1, 3]] = fd_stance_rates[k, 0]
-        dzT[[1, 3]] = fd_stance_rates[k, 1]
-        out.append(dataclasses.replace(plan, dz0=dz0, dzT=dzT))
-    return tuple(out)
 
 def boundary_reference(plans: Sequence[StepPlan],
                        swing_fraction: float = 1.0, stance_delay: float = STANCE_DELAY

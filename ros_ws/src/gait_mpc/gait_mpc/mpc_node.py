@@ -13,8 +13,17 @@ plant), maps the anatomical angles and rates to that step's model coordinates, s
 * ``/diagnostics``: the same as a ``DiagnosticRecord`` (level 0 OK, 1 WARN for acceptable or
   late solves, 2 ERROR for a failed solve whose last plan was held).
 
-A second state with the same stamp gets the last command again without a new solve. After
-the last step's end nothing is published. ``mode='tracking'`` additionally tracks the capture
+The command is stamped with its tick (``gait_contract.timing``): ``timing='lockstep'``
+(default) solves from the received state and stamps the command with the state's tick;
+``'realtime'`` compensates one period of computation delay: it predicts the state one period
+ahead (``DelayCompensation``: the plant model integrated over the period with the command
+already sent for the current tick, through the heel strike if the step changes there),
+solves from that and stamps the command with the next tick; its first command (the first
+step's start tick, from the step's planned start state) is sent before it reports ready. A
+second state with the same stamp gets the last command again without a new solve. After the
+last step's end nothing is published. It reports ``/gait/ready`` once it holds every plan
+the playback announced (and the captured boundaries its reference needs), has presolved them
+and its command is matched with a subscriber. ``mode='tracking'`` additionally tracks the capture
 frames of ``mocap_file`` (clearly not predictive); ``mode='predictive'`` (default) uses only
 the plans' boundary values, durations and the subject's anthropometrics.
 
@@ -28,8 +37,9 @@ no tracking mode (``ConfigError``) and no presolve. Its optional reference (trac
 ``mpc.double_support.tracking_weight`` on ``tracking_coordinates``) is
 ``gait_mpc.double_support.boundary_reference`` of ``double_support.reference``: ``'fd'``
 (default) the capture's boundary states with its finite-difference rates at the heel strikes
-(``captured_boundary_plans`` of ``mocap_file``'s schedule: boundary values only, predictive),
-``'landing'`` the received plans, ``'none'`` no reference.
+(received on ``/gait/captured_boundaries`` from the playback: boundary values only,
+predictive; the MPC never opens the capture file in predictive mode), ``'landing'`` the
+received plans, ``'none'`` no reference.
 """
 
 from __future__ import annotations
@@ -43,6 +53,7 @@ from gait_contract.errors import ConfigError
 from gait_contract.joints import (
     SEGMENTS,
     coordinates_from_segments,
+    inputs_from_torques,
     segments_from_coordinates,
     torques_from_inputs,
 )
@@ -57,11 +68,22 @@ from gait_contract.schedule import (
     quantise_plans,
     tick,
 )
+from gait_contract.timing import (
+    REALTIME,
+    TIMING_KEY,
+    TIMINGS,
+    check_timing,
+    command_record,
+    command_tick,
+    ready_record,
+)
 from gait_contract.topics import (
+    CAPTURED_BOUNDARIES,
     DIAGNOSTICS,
     MPC_PREDICTION,
     MPC_TORQUE_COMMAND,
     PLANT_SEGMENT_ANGLES,
+    READY,
     STEP_PLAN,
 )
 from gait_contract.topics import MPC_DIAGNOSTICS as MPC_DIAGNOSTICS_TOPIC
@@ -70,14 +92,13 @@ from gait_mpc.double_support import (
     DoubleSupportMpc,
     DoubleSupportSettings,
     boundary_reference,
-    captured_boundary_plans,
     phase_target,
 )
 from gait_mpc.endpoint_mpc import EndpointMpc, ReferenceFn, SolveResult
 from gait_mpc.settings import MpcSettings
 from gait_mpc.targets import nominal_start_state, terminal_target
 
-__all__ = ['DS_REFERENCES', 'MpcNode', 'captured_reference', 'mocap_reference']
+__all__ = ['DS_REFERENCES', 'DelayCompensation', 'MpcNode', 'mocap_reference']
 
 DS_REFERENCES: tuple[str, ...] = ('fd', 'landing', 'none')
 """Values of ``double_support.reference`` (the double-support MPC's boundary reference)."""
@@ -113,25 +134,48 @@ def mocap_reference(mocap_file: str, *, steps: int, first_step: int, thigh_lengt
     return ref
 
 
-def captured_reference(mocap_file: str, *, steps: int, first_step: int, thigh_length_m: float,
-                       shin_length_m: float, unit: str = '',
-                       swing_fraction: float = 1.0,
-                       stance_delay: float = 0.0) -> ReferenceFn:
-    """PREDICTIVE: the boundary reference of the capture's own heel-strike states.
+class DelayCompensation:
+    """The state one control period ahead, for ``timing='realtime'`` (DESIGN 6a).
 
-    ``boundary_reference(captured_boundary_plans(plans, fd_stance_rates))`` of the schedule
-    ``gait_mocap.playback.load_schedule`` gives for ``mocap_file`` (the playback's steps and
-    indices): per step, the cubic Hermite between its start and end states with the captured
-    finite-difference rates (the swing thigh's compressed to ``swing_fraction`` of the step,
-    the stance thigh's held for ``stance_delay`` of it). Only boundary values are used.
+    The nominal model (the plant's, default ``PlantSettings`` at the MPC's rate; the
+    double-support plant in that mode) integrated over one period from the received state
+    with the command already sent for that tick, through the heel strike when the next tick
+    belongs to the next step. Returns the state in the next tick's step coordinates.
     """
-    from gait_mocap.playback import load_schedule
 
-    _, _, schedule = load_schedule(mocap_file, steps=steps or None, first_step=first_step,
-                                   thigh_length_m=thigh_length_m, shin_length_m=shin_length_m,
-                                   unit=unit or None)
-    return boundary_reference(captured_boundary_plans(schedule.plans, schedule.fd_stance_rates),
-                              swing_fraction=swing_fraction, stance_delay=stance_delay)
+    def __init__(self, model: Any, rate_hz: float, mpc: EndpointMpc | DoubleSupportMpc
+                 ) -> None:
+        from gait_plant.double_support import DoubleSupportPlant
+        from gait_plant.plant import Plant, PlantSettings
+
+        settings = PlantSettings(rate_hz=rate_hz)
+        self.rate_hz = rate_hz
+        self.plant: Plant | DoubleSupportPlant
+        if isinstance(mpc, DoubleSupportMpc):
+            self.plant = DoubleSupportPlant(model, settings, foot=mpc.ds.foot,
+                                            toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
+        else:
+            self.plant = Plant(model, settings)
+
+    def predict(self, x: np.ndarray, plan: StepPlan, t_s: float, tau: np.ndarray,
+                nxt: StepPlan) -> np.ndarray:
+        """``x`` (coordinates of ``plan``) at ``t_s`` -> the state at ``t_s + 1/rate``."""
+        from gait_plant.double_support import DoubleSupportPlant
+
+        plant = self.plant
+        w = inputs_from_torques(tau, plan.stance)
+        if isinstance(plant, DoubleSupportPlant):
+            plant.resume(x, plan, t_s)
+        else:
+            plant.set_state(x, plan.stance, t_s)
+            w[5] = 0.0
+        plant.advance(w, 1.0 / self.rate_hz)
+        if nxt.index != plan.index:
+            if isinstance(plant, DoubleSupportPlant):
+                plant.change_stance(nxt.stance, nxt)
+            else:
+                plant.change_stance(nxt.stance)
+        return plant.x.copy()
 
 
 class MpcNode:
@@ -150,11 +194,13 @@ class MpcNode:
         **ModelConfig.PARAMETERS, **MpcSettings.PARAMETERS,
         'mocap_file': '', 'steps': 2, 'first_step': 0, 'unit': '', 'phases': PHASES[0],
         'double_support.reference': DS_REFERENCES[0], **DoubleSupportSettings.PARAMETERS,
+        TIMING_KEY: TIMINGS[0],
     }
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
         self.phases = check_phases(ctx.parameter('phases'))
+        self.timing = check_timing(ctx.parameter(TIMING_KEY))
         self.settings = MpcSettings.from_parameters(ctx.parameter)
         config = ModelConfig.from_parameters(ctx.parameter)
         model = config.build()
@@ -170,17 +216,7 @@ class MpcNode:
             if self.ds_reference not in DS_REFERENCES:
                 raise ConfigError('double_support.reference', self.ds_reference,
                                   ' or '.join(DS_REFERENCES))
-            ds_ref = None
-            if self.ds_reference == 'fd' and self.ds_settings.tracking_weight > 0:
-                params = config.parameters()
-                ds_ref = captured_reference(
-                    str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
-                    first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
-                    shin_length_m=params.Lb, unit=str(ctx.parameter('unit')),
-                    swing_fraction=self.ds_settings.swing_fraction,
-                    stance_delay=self.ds_settings.stance_delay)
-            self.mpc = DoubleSupportMpc(model, self.settings, self.ds_settings,
-                                        reference=ds_ref)
+            self.mpc = DoubleSupportMpc(model, self.settings, self.ds_settings)
             self.settings = self.mpc.settings   # the solver it really uses (ipopt for fatrop)
             ctx.log('info', f'phases={DOUBLE_SUPPORT}: double support until toe off, then '
                             f'single support ({self.settings.solver})')
@@ -196,6 +232,12 @@ class MpcNode:
                                 'coordinate (not predictive)')
             self.mpc = EndpointMpc(model, self.settings, reference=reference)
         self.rate_hz = self.settings.rate_hz
+        self.delay = (DelayCompensation(model, self.rate_hz, self.mpc)
+                      if self.timing == REALTIME else None)
+        self._captured: dict[int, StepPlan] = {}
+        self._steps_expected: int | None = None
+        self._sent: tuple[int, np.ndarray] | None = None   # (tick, torques) last sent
+        self.ready = False
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
         self._targets: dict[int, tuple[StepPlan, StepPlan]] = {}   # index -> (plan, target)
@@ -208,8 +250,65 @@ class MpcNode:
         self._pub_prediction = ctx.create_publisher(MPC_PREDICTION)
         self._pub_diag = ctx.create_publisher(MPC_DIAGNOSTICS_TOPIC)
         self._pub_ros_diag = ctx.create_publisher(DIAGNOSTICS)
+        self._pub_ready = ctx.create_publisher(READY)
         ctx.create_subscription(STEP_PLAN, self._on_plan)
+        ctx.create_subscription(CAPTURED_BOUNDARIES, self._on_captured)
+        ctx.create_subscription(READY, self._on_ready)
         ctx.create_subscription(PLANT_SEGMENT_ANGLES, self._on_state)
+        ctx.create_wall_timer(0.05, self._check_ready)
+
+    @property
+    def _needs_captured(self) -> bool:
+        return (self.ds_settings is not None and self.ds_reference == 'fd'
+                and self.ds_settings.tracking_weight > 0)
+
+    def _on_ready(self, record: Any) -> None:
+        if getattr(record, 'name', '') == 'mocap_playback':
+            try:
+                self._steps_expected = int(dict(record.values)['steps'])
+            except (KeyError, TypeError, ValueError):
+                self._warn_once('ready', 'ignoring a playback ready message without steps')
+                return
+            self._check_ready()
+
+    def _on_captured(self, record: Any) -> None:
+        try:
+            plan = StepPlan.from_array(record.data)
+        except (ValueError, AttributeError, TypeError) as err:
+            self._warn_once('captured', f'ignoring a malformed captured boundary: {err}')
+            return
+        self._captured[plan.index] = plan
+        if self._needs_captured and isinstance(self.mpc, DoubleSupportMpc):
+            ds = self.mpc.ds_settings
+            self.mpc.reference = boundary_reference(
+                tuple(self._captured.values()), swing_fraction=ds.swing_fraction,
+                stance_delay=ds.stance_delay)
+        self._check_ready()
+
+    def _check_ready(self) -> None:
+        """Publish ``/gait/ready`` once every plan is here, presolved and matched."""
+        n = self._steps_expected
+        if self.ready or n is None or len(self._plans) < n:
+            return
+        if self._needs_captured and len(self._captured) < n:
+            return
+        ctx = self._ctx
+        if (ctx.subscription_count(MPC_TORQUE_COMMAND) < 1
+                or ctx.publisher_count(PLANT_SEGMENT_ANGLES) < 1):
+            return
+        if self.settings.presolve:
+            self._prepare_all()
+        if self.timing == REALTIME and self._qplans:
+            self._first_command(self._qplans[0])
+        self.ready = True
+        self._pub_ready.publish(ready_record(ctx.name, float(ctx.now_s()),
+                                             solver=self.settings.solver))
+
+    def _first_command(self, plan: StepPlan) -> None:
+        """Realtime: the command of the first tick, from the step's planned start state."""
+        k = tick(plan.t_start_s, self.rate_hz)
+        x = np.concatenate([plan.z0, plan.dz0])
+        self._solve_and_publish(k, x, plan)
 
     def _warn_once(self, key: str, message: str) -> None:
         self.bad_messages += 1
@@ -231,6 +330,7 @@ class MpcNode:
             self.mpc.reference = boundary_reference(
                 tuple(self._plans.values()), swing_fraction=ds.swing_fraction,
                 stance_delay=ds.stance_delay)
+        self._check_ready()
 
     def _target(self, plan: StepPlan) -> StepPlan:
         """The end state the MPC aims at for ``plan`` (built once per plan and plan set)."""
@@ -285,7 +385,8 @@ class MpcNode:
             return
         k = tick(t, self.rate_hz)
         if self._last is not None and self._last[0] == k:
-            self._pub_torque.publish(MultiArrayRecord.flat(TORQUE_COMMAND, self._last[1]))
+            kc, tau = self._sent if self._sent is not None else (k, self._last[1])
+            self._pub_torque.publish(command_record(tau, kc / self.rate_hz))
             return
         state = self._state_vector(record)
         if state is None:
@@ -297,12 +398,30 @@ class MpcNode:
                 and isinstance(self.mpc, EndpointMpc)
                 and any(p.index not in self._prepared for p in self._qplans)):
             self._prepare_all()
+        kc = command_tick(k, self.timing)
+        if self.delay is not None:   # realtime: solve for the next tick from its prediction
+            nxt = active_plan(self._qplans, kc / self.rate_hz, self.rate_hz)
+            if nxt is None:
+                self._last = (k, np.zeros(0))
+                return   # the walk ends at the next tick: no command is needed
+            sent = self._sent[1] if self._sent is not None and self._sent[0] <= k else None
+            held = sent if sent is not None else np.zeros(len(TORQUE_COMMAND.fields))
+            x = self.delay.predict(x, plan, t, held, nxt)
+            plan = nxt
+        self._last = (k, self._solve_and_publish(kc, x, plan))
+
+    def _solve_and_publish(self, kc: int, x: np.ndarray, plan: StepPlan) -> np.ndarray:
+        """Solve at tick ``kc`` from ``x`` (coordinates of ``plan``); publish, stamped ``kc``.
+
+        Returns the six torques sent (N·m, order ``TORQUES``).
+        """
+        t = kc / self.rate_hz
         target = self._target(plan)
         result = self.mpc.solve(t, x, target)
         self.result = result
         tau = torques_from_inputs(result.w, plan.stance)
-        self._last = (k, tau)
-        self._pub_torque.publish(MultiArrayRecord.flat(TORQUE_COMMAND, tau))
+        self._sent = (kc, tau)
+        self._pub_torque.publish(command_record(tau, t))
         rows = np.column_stack([result.prediction_times_s,
                                 segments_from_coordinates(result.prediction, plan.stance)])
         self._pub_prediction.publish(MultiArrayRecord.table('knot', PREDICTION_COLUMNS, rows))
@@ -317,7 +436,9 @@ class MpcNode:
             message=f'{_STATUS_TEXT.get(result.status, "unknown")} '
                     f'({result.solver_status or "no solve"})',
             hardware_id='gait_mpc', values=values + (('solver', self.settings.solver),
-                                                     ('phases', self.phases))))
+                                                     ('phases', self.phases),
+                                                     ('timing', self.timing))))
+        return tau
 
     def close(self) -> None:
         """Nothing to release (idempotent)."""

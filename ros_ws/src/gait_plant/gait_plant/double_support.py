@@ -156,6 +156,17 @@ class DoubleSupportPlant(Plant):
         self.x = np.concatenate([z, projected])
         self._begin_double_support(plan)
 
+    def resume(self, x: NDArray[np.float64], plan: StepPlan, t_s: float) -> None:
+        """Take over the state ``x`` at ``t_s`` inside ``plan`` (e.g. to predict from it).
+
+        Double support until the plan's toe off (with the lead), the toe where the trailing
+        foot's toe is in that posture.
+        """
+        self.set_state(x, plan.stance, t_s)
+        self.toe = self.ds.toe_point(self.x[:_NZ])
+        self.phase = Phase.DOUBLE
+        self.set_toe_off(self._toe_off(plan))
+
     def set_toe_off(self, t_toe_off_s: float) -> None:
         """End of the current double support (s); at or before ``t_s`` = none."""
         self.t_toe_off_s = float(t_toe_off_s)

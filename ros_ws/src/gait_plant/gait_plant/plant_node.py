@@ -1,16 +1,26 @@
-"""The plant node: integrates the model under the MPC's torques and publishes its state.
+"""The plant node: integrates the model under the MPC's torques and drives the run's clock.
 
-Subscribes ``/gait/step_plan`` (latched; every plan kept) and ``/mpc/torque_command`` (six
-anatomical torques, order ``TORQUES``, mapped to model inputs with the active step's stance).
-When the plans arrive it starts at the first step's start posture and publishes that state at
-the step's start; then a timer at ``plant.rate_hz`` integrates the last control interval with
-the last command held (zero-order hold) and publishes ``/plant/segment_angles`` (JointState:
+The plant owns the timing contract's clock (``gait_contract.timing``, DESIGN 6a).
+
+Subscribes ``/gait/step_plan`` (latched; every plan kept), ``/gait/ready`` and
+``/mpc/torque_command`` (six anatomical torques, order ``TORQUES``, stamped with their tick,
+mapped to model inputs with the active step's stance). Once every node of
+``clock.await_nodes`` is ready and the playback's plans are all here, it starts at the first
+step's start posture: ``/gait/run_status`` says ``running``, ``/clock`` and the state are
+published at the step's start. Then, tick by tick, it integrates one control interval with the
+command of that tick held (zero-order hold), publishes ``/clock`` = the new tick's time and
+``/plant/segment_angles`` (JointState:
 names ``SEGMENTS``, position rad, velocity rad/s, effort = applied generalised torques ``Q`` in
 N·m, anatomical order) and ``/plant/markers`` (stick figure, world REP-103: model x -> world
 x, model y -> world z, right leg at y = -0.1 m, left at +0.1 m). At a step boundary (ticks
 from ``gait_contract.schedule``, the rule the MPC uses too) the stance leg swaps. After the
-last step's end state the node stops publishing. A malformed message is logged once and
-counted; the node never raises on bad input.
+last step's end state ``/gait/run_status`` says ``finished`` (with the ticks, held and late
+commands) and the node publishes nothing more. ``timing='lockstep'`` (default): the next tick
+is integrated as soon as the command stamped with the current tick arrives, or after
+``clock.deadline_s`` of wall time without it (the last command held, a missed deadline
+counted); ``'realtime'``: a wall-clock timer at ``plant.rate_hz`` integrates each tick with the
+newest command stamped at or before it. A malformed message is logged once and counted; the
+node never raises on bad input.
 
 ``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) integrates ``Plant``
 (single support, the swing-ankle torque zeroed); ``'double-support'`` integrates
@@ -34,10 +44,11 @@ from typing import Any, ClassVar
 import numpy as np
 
 from gait_contract.errors import ConfigError
-from gait_contract.joints import SEGMENTS, TORQUES, inputs_from_torques
+from gait_contract.joints import SEGMENTS, inputs_from_torques
 from gait_contract.layouts import TORQUE_COMMAND
 from gait_contract.node_api import NodeContext
 from gait_contract.records import (
+    ClockRecord,
     DiagnosticRecord,
     JointStateRecord,
     LineStrip,
@@ -52,11 +63,26 @@ from gait_contract.schedule import (
     quantise_plans,
     tick,
 )
+from gait_contract.timing import (
+    AWAIT_KEY,
+    DEADLINE_KEY,
+    DEFAULT_AWAIT,
+    LOCKSTEP,
+    TIMING_KEY,
+    TIMINGS,
+    CommandGate,
+    check_timing,
+    command_stamp,
+    parse_node_list,
+)
 from gait_contract.topics import (
+    CLOCK,
     DIAGNOSTICS,
     MPC_TORQUE_COMMAND,
     PLANT_MARKERS,
     PLANT_SEGMENT_ANGLES,
+    READY,
+    RUN_STATUS,
     STEP_PLAN,
 )
 from gait_model.config import ModelConfig
@@ -69,8 +95,9 @@ from gait_model.double_support import (
 from gait_plant.double_support import DoubleSupportPlant
 from gait_plant.plant import Plant, PlantSettings
 
-__all__ = ['DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M', 'TOE_OFF_LEAD_KEY', 'PlantNode',
-           'foot_geometry', 'stick_figure']
+__all__ = ['DEFAULT_DEADLINE_S', 'DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M',
+           'TOE_OFF_LEAD_KEY', 'PlantNode', 'foot_geometry', 'run_status_values',
+           'stick_figure']
 
 DS_DIAGNOSTICS: tuple[str, ...] = (
     'phase', 'toe_fy_min_n', 'stance_ry_min_n', 'tension_samples', 'heel_samples',
@@ -80,6 +107,14 @@ DS_DIAGNOSTICS: tuple[str, ...] = (
 stance-ankle vertical ground reaction over the last interval (N; ``nan`` without a
 double-support sample), the running counts of internal steps with the toe pulling, the heel
 or the swing ankle below the ground, and the largest closed-chain residual (m)."""
+
+DEFAULT_DEADLINE_S = 5.0
+"""Lockstep deadline (wall s): far above any solve, so only a lost or dead MPC trips it."""
+
+
+def run_status_values(record: DiagnosticRecord) -> dict[str, str]:
+    """The ``/gait/run_status`` values as a dict (``state``, ``timing``, counts)."""
+    return {'state': record.message, **dict(record.values)}
 
 
 LEG_OFFSET_M = 0.1
@@ -118,14 +153,16 @@ def stick_figure(points: Mapping[str, np.ndarray], stance_is_right: bool,
 
 
 class PlantNode:
-    """ROS-free plant node (``gait_contract.node_api``).
+    """ROS-free plant node (``gait_contract.node_api``); the run's clock.
 
     Attributes:
         rate_hz: control rate (Hz).
+        timing: ``'lockstep'`` or ``'realtime'`` (``gait_contract.timing``).
         plant: the integrating core.
+        gate: which command holds over each tick (its ``held``, ``late`` counts).
         published: state messages sent.
-        missed_commands: control intervals integrated without a fresh command (held).
         bad_messages: malformed inputs ignored.
+        started: the clock runs.
         finished: the last step's end state has been published.
     """
 
@@ -133,11 +170,19 @@ class PlantNode:
     PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS,
                                                **PlantSettings.PARAMETERS,
                                                'phases': PHASES[0], **FOOT_PARAMETERS,
-                                               TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S}
+                                               TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S,
+                                               TIMING_KEY: TIMINGS[0],
+                                               DEADLINE_KEY: DEFAULT_DEADLINE_S,
+                                               AWAIT_KEY: DEFAULT_AWAIT}
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
         self.phases = check_phases(ctx.parameter('phases'))
+        self.timing = check_timing(ctx.parameter(TIMING_KEY))
+        self.deadline_s = float(ctx.parameter(DEADLINE_KEY))
+        if not (math.isfinite(self.deadline_s) and self.deadline_s >= 0.0):
+            raise ConfigError(DEADLINE_KEY, self.deadline_s, 'a finite number >= 0 (s)')
+        self.await_nodes = parse_node_list(ctx.parameter(AWAIT_KEY))
         self.settings = PlantSettings.from_parameters(ctx.parameter)
         self.rate_hz = self.settings.rate_hz
         model = ModelConfig.from_parameters(ctx.parameter).build()
@@ -153,22 +198,31 @@ class PlantNode:
             self._pub_diag = ctx.create_publisher(DIAGNOSTICS)
         else:
             self.plant = Plant(model, self.settings)
+        self.gate = CommandGate(self.timing, self.rate_hz)
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
         self._current: StepPlan | None = None
-        self._tau = np.zeros(len(TORQUES))
-        self._tau_stamp: float | None = None
+        self._ready: dict[str, dict[str, str]] = {}
+        self._waiting_since = 0.0
         self._warned: set[str] = set()
         self.started = False
         self.finished = False
         self.published = 0
-        self.missed_commands = 0
         self.bad_messages = 0
+        self._pub_clock = ctx.create_publisher(CLOCK)
+        self._pub_status = ctx.create_publisher(RUN_STATUS)
         self._pub_state = ctx.create_publisher(PLANT_SEGMENT_ANGLES)
         self._pub_markers = ctx.create_publisher(PLANT_MARKERS)
+        self._publish_status('waiting')
         ctx.create_subscription(STEP_PLAN, self._on_plan)
+        ctx.create_subscription(READY, self._on_ready)
         ctx.create_subscription(MPC_TORQUE_COMMAND, self._on_command)
-        ctx.create_timer(self.settings.period_s, self._on_timer)
+        ctx.create_wall_timer(self.settings.period_s, self._on_wall)
+
+    @property
+    def missed_commands(self) -> int:
+        """Control intervals integrated without their own command (the last one held)."""
+        return self.gate.held
 
     # -- callbacks ---------------------------------------------------------------------
     def _warn_once(self, key: str, message: str) -> None:
@@ -185,8 +239,10 @@ class PlantNode:
             return
         self._plans[plan.index] = plan
         self._qplans = quantise_plans(self._plans.values(), self.rate_hz)
-        if not self.started:
-            self._try_start(float(self._ctx.now_s()))
+
+    def _on_ready(self, record: Any) -> None:
+        if getattr(record, 'message', '') == 'ready':
+            self._ready[str(record.name)] = dict(record.values)
 
     def _on_command(self, record: Any) -> None:
         try:
@@ -198,54 +254,100 @@ class PlantNode:
             self._warn_once('command', f'ignoring a torque command of {tau.size} values '
                             f'(expected {TORQUE_COMMAND.size} finite N·m)')
             return
-        self._tau = tau
-        self._tau_stamp = float(self._ctx.now_s())
+        self.gate.offer(tau, command_stamp(record))
+        while (self.timing == LOCKSTEP and self.started and not self.finished
+               and self.gate.ready(self._tick())):
+            self._advance()   # (again if the next tick's command came early)
 
-    def _try_start(self, now: float) -> None:
-        plan = active_plan(self._qplans, now, self.rate_hz)
-        if plan is None:
+    def _on_wall(self) -> None:
+        if self.finished:
             return
-        if tick(now, self.rate_hz) != tick(plan.t_start_s, self.rate_hz):
-            self._ctx.log('warn', f'plant starts at {now:.3f} s inside step {plan.index} '
-                          f'(from its start posture)')
+        if not self.started:
+            if self._can_start():
+                self._start()
+            return
+        if self.timing != LOCKSTEP:
+            self._advance()   # realtime: every period, whatever has arrived
+        elif (self.deadline_s > 0
+              and self._ctx.wall_s() - self._waiting_since >= self.deadline_s):
+            self._ctx.log('warn', f'no torque command for t = {self.plant.t_s:.3f} s within '
+                                  f'{self.deadline_s:g} s; holding the last one')
+            self._advance()
+
+    # -- the clock ---------------------------------------------------------------------
+    def _tick(self) -> int:
+        return tick(self.plant.t_s, self.rate_hz)
+
+    def _can_start(self) -> bool:
+        """Every awaited node is ready, the plans are all here, the graph is matched."""
+        if not self._qplans or any(n not in self._ready for n in self.await_nodes):
+            return False
+        steps = self._ready.get('mocap_playback', {}).get('steps')
+        if steps is not None and len(self._qplans) < int(steps):
+            return False
+        ctx = self._ctx
+        if 'mpc' in self.await_nodes and (ctx.subscription_count(PLANT_SEGMENT_ANGLES) < 1
+                                          or ctx.publisher_count(MPC_TORQUE_COMMAND) < 1):
+            return False
+        return ctx.subscription_count(CLOCK) >= len(self.await_nodes)
+
+    def _start(self) -> None:
+        plan = self._qplans[0]
         self.plant.reset(plan)
-        self.plant.t_s = tick(now, self.rate_hz) / self.rate_hz
+        self.plant.t_s = tick(plan.t_start_s, self.rate_hz) / self.rate_hz
         self._current = plan
         self.started = True
+        self._publish_status('running')
+        self._pub_clock.publish(ClockRecord(self.plant.t_s))
+        self._begin_tick()
         self._publish()
 
-    def _on_timer(self) -> None:
-        now = float(self._ctx.now_s())
-        if not self.started:
-            self._try_start(now)
+    def _begin_tick(self) -> None:
+        self.gate.begin(self._tick())
+        self._waiting_since = self._ctx.wall_s()
+
+    def _advance(self) -> None:
+        """Integrate the current tick with its command, then publish the next tick."""
+        current = self._current
+        if current is None:
             return
-        if self.finished or self._current is None:
-            return
-        k_now = tick(now, self.rate_hz)
-        k_plant = tick(self.plant.t_s, self.rate_hz)
+        k = self._tick()
+        tau, _ = self.gate.take(k)
         double = isinstance(self.plant, DoubleSupportPlant)
         n_log = len(self.plant.log.times_s) if double else 0
-        while k_plant < k_now and not self.finished:
-            if self._tau_stamp is None or tick(self._tau_stamp, self.rate_hz) != k_plant:
-                self.missed_commands += 1
-            w = inputs_from_torques(self._tau, self._current.stance)
-            if not double:  # (the double-support plant zeroes P2 itself after toe off)
-                w[5] = 0.0  # no swing-ankle torque in single support
-            self.plant.advance(w, 1.0 / self.rate_hz)
-            k_plant += 1
-            self.plant.t_s = k_plant / self.rate_hz
-            nxt = active_plan(self._qplans, self.plant.t_s, self.rate_hz)
-            if nxt is None:
-                self.finished = True
-            elif nxt.index != self._current.index:
-                if isinstance(self.plant, DoubleSupportPlant):
-                    self.plant.change_stance(nxt.stance, nxt)
-                else:
-                    self.plant.change_stance(nxt.stance)
-                self._current = nxt
+        w = inputs_from_torques(tau, current.stance)
+        if not double:  # (the double-support plant zeroes P2 itself after toe off)
+            w[5] = 0.0  # no swing-ankle torque in single support
+        self.plant.advance(w, 1.0 / self.rate_hz)
+        self.plant.t_s = (k + 1) / self.rate_hz
+        nxt = active_plan(self._qplans, self.plant.t_s, self.rate_hz)
+        if nxt is None:
+            self.finished = True
+        elif nxt.index != current.index:
+            if isinstance(self.plant, DoubleSupportPlant):
+                self.plant.change_stance(nxt.stance, nxt)
+            else:
+                self.plant.change_stance(nxt.stance)
+            self._current = nxt
+        self._pub_clock.publish(ClockRecord(self.plant.t_s))
+        if not self.finished:
+            self._begin_tick()
         self._publish()
         if isinstance(self.plant, DoubleSupportPlant):
             self._publish_diagnostics(self.plant, n_log)
+        if self.finished:
+            self._publish_status('finished')
+
+    def _publish_status(self, state: str) -> None:
+        gate = self.gate
+        self._pub_status.publish(DiagnosticRecord(
+            stamp_s=self.plant.t_s, name='run', level=1 if gate.held else 0, message=state,
+            hardware_id='gait_plant', values=(
+                ('timing', self.timing), ('phases', self.phases),
+                ('rate_hz', repr(float(self.rate_hz))),
+                ('ticks', str(self.published - 1 if self.started else 0)),
+                ('held_commands', str(gate.held)), ('late_commands', str(gate.late)),
+                ('deadline_s', repr(self.deadline_s)))))
 
     def _publish(self) -> None:
         angles, rates, efforts = self.plant.segment_state()

@@ -177,10 +177,21 @@ def durable_signals() -> Iterator[None]:
 
 # --- writing ------------------------------------------------------------------------------
 
+ROS_DISTRO = 'jazzy'
+"""The distro whose message definitions the bags carry (rosbags' Jazzy type store)."""
+_ROSBAGS_DISTRO_LINE = 'ros_distro: rosbags'
+
+
 class _McapStorage(McapWriter):
     """rosbags' MCAP storage plus ``topic_type_hash``, chunk size and flush per chunk."""
 
     chunk_size = DEFAULT_CHUNK_SIZE
+    ros_distro = ROS_DISTRO
+
+    def close(self, version: int, metadata: str) -> None:
+        """Close with the ``rosbag2`` metadata naming the real distro (not ``rosbags``)."""
+        super().close(version, metadata.replace(_ROSBAGS_DISTRO_LINE,
+                                                f'ros_distro: {self.ros_distro}'))
 
     def __init__(self, path: Path, compression: Any) -> None:
         super().__init__(path, compression)
@@ -265,6 +276,8 @@ class BagWriter:
         metadata: initial custom metadata (rosbag2 ``custom_data``), strings only.
         chunk_size: uncompressed chunk size in bytes, 1 .. ``MAX_CHUNK_SIZE``. A hard kill
             loses at most the messages of the chunk being filled.
+        ros_distro: the ``ros_distro`` of the metadata (the running ROS 2's ``ROS_DISTRO``);
+            default ``ROS_DISTRO`` (the message definitions are Jazzy's).
 
     Raises:
         BagExistsError: ``out_dir`` exists.
@@ -280,8 +293,10 @@ class BagWriter:
         *,
         metadata: Mapping[str, str] | None = None,
         chunk_size: int = DEFAULT_CHUNK_SIZE,
+        ros_distro: str | None = None,
     ) -> None:
         self.path = Path(out_dir)
+        self.ros_distro = str(ros_distro or ROS_DISTRO)
         chunk_size = _check_chunk_size(chunk_size)
         initial = dict(metadata or {})
         for key, value in initial.items():
@@ -296,6 +311,7 @@ class BagWriter:
             raise BagWriteError(f'{self.path}: cannot create bag: {err}') from err
         storage = self._storage
         storage.chunk_size = chunk_size
+        storage.ros_distro = self.ros_distro
         self.mcap_path: Path = storage.path
         self._connections: dict[str, Connection] = {}
         self._lock = threading.RLock()
@@ -444,6 +460,9 @@ class BagWriter:
                     self._writer.min_timestamp = storage.message_start_time = 0
                     storage.chunk.message_start_time = 0
                 self._writer.close()
+                meta = self.path / 'metadata.yaml'
+                meta.write_text(meta.read_text('utf8').replace(
+                    _ROSBAGS_DISTRO_LINE, f'ros_distro: {self.ros_distro}'), 'utf8')
                 (self.path / PARTIAL_METADATA).unlink(missing_ok=True)
             except OSError as err:
                 raise BagWriteError(f'{self.path}: cannot finish bag: {err}') from err

@@ -30,6 +30,10 @@ All angles inside are rad; every number written is in degrees (``*_deg``) or ms.
 * ``mpc``: counts are the final running counters of ``/mpc/diagnostics`` (they count every
   solve even if a row was lost); solve-time percentiles (linear interpolation) over the
   recorded rows; ``rate_hz`` from the bag metadata (else the median solve rate).
+* ``timing``: the timing contract (``lockstep`` / ``realtime``, ``gait_contract.timing``) and
+  the plant's counts from its last ``/gait/run_status``: ``state`` (``finished`` for a
+  complete run), ``ticks`` integrated, ``held_commands`` (ticks integrated without their own
+  command: missed deadlines, the last command held) and ``late_commands`` (dropped).
 
 Output is deterministic: ``metrics_json`` writes ``json.dumps(sort_keys=True, indent=2)`` of
 full-precision floats, so two identical runs give byte-identical files. Non-finite values
@@ -219,7 +223,27 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         'rms_deg_seed_style': _by_name(SEGMENTS, seed),
         'joint_rms_deg': _by_name(JOINTS, joints),
         'mpc': _mpc(run),
+        'timing': _timing(run),
         'realtime_factor': _num(run.realtime_factor),
+    }
+
+
+def _timing(run: RunData) -> dict[str, Any]:
+    """The timing contract's counts from the plant's ``/gait/run_status`` (DESIGN 6a)."""
+    status = run.run_status
+
+    def count(key: str) -> int | None:
+        try:
+            return int(status[key])
+        except (KeyError, ValueError):
+            return None
+
+    return {
+        'timing': status.get('timing') or run.metadata.get('timing'),
+        'state': status.get('state'),
+        'ticks': count('ticks'),
+        'held_commands': count('held_commands'),
+        'late_commands': count('late_commands'),
     }
 
 

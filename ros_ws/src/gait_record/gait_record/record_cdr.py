@@ -3,7 +3,7 @@
 ``encode(record, type_name)`` returns exactly the bytes of
 ``serialize(to_message(record, type_name, ROSBAGS_TYPES), type_name)`` (little-endian CDR with
 the 4-byte encapsulation header, every primitive aligned to its size from the end of that
-header, zero padding, nothing after the last field) for the four message types of
+header, zero padding, nothing after the last field) for the five message types of
 ``gait_contract.conversions`` and raises what ``to_message`` raises for a record that does not
 fit (``TypeError``, ``ValueError``). It is several times faster: the constant parts of a
 message (empty header frames, identity poses, the unused texture and mesh fields of a
@@ -20,12 +20,19 @@ import numpy as np
 
 from gait_contract.conversions import Record, check_record, stamp_to_time
 from gait_contract.records import (
+    ClockRecord,
     DiagnosticRecord,
     JointStateRecord,
     MarkerArrayRecord,
     MultiArrayRecord,
 )
-from gait_contract.topics import DIAGNOSTIC_ARRAY, FLOAT64_MULTI_ARRAY, JOINT_STATE, MARKER_ARRAY
+from gait_contract.topics import (
+    CLOCK_TYPE,
+    DIAGNOSTIC_ARRAY,
+    FLOAT64_MULTI_ARRAY,
+    JOINT_STATE,
+    MARKER_ARRAY,
+)
 
 __all__ = ['encode']
 
@@ -202,11 +209,16 @@ def _diagnostic_array(buf: bytearray, r: DiagnosticRecord) -> None:
         _string(buf, str(value))
 
 
+def _clock(buf: bytearray, record: ClockRecord) -> None:
+    buf += _TIME(*stamp_to_time(record.stamp_s))
+
+
 _ENCODERS: dict[str, Callable[[bytearray, Any], None]] = {
     JOINT_STATE: _joint_state,
     FLOAT64_MULTI_ARRAY: _multi_array,
     MARKER_ARRAY: _marker_array,
     DIAGNOSTIC_ARRAY: _diagnostic_array,
+    CLOCK_TYPE: _clock,
 }
 
 

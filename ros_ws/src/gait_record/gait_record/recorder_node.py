@@ -2,18 +2,32 @@
 
 ROS-free (``gait_contract.node_api``): the same class runs in the local runtime and under
 rclpy. It subscribes to the serialized messages (CDR bytes, no decoding) of every topic in
-``gait_contract.topics.ALL_TOPICS`` and writes each with its receive time as log time.
+``gait_contract.topics.ALL_TOPICS`` and writes each with its receive time (the ROS time of the
+run: sim time) as log time. It says it is ready on ``/gait/ready`` once the plant and the MPC
+publish (its subscriptions matched). When ``/gait/run_status`` says ``finished`` it waits
+``end_grace_s`` of wall time for the last messages, finishes the bag and asks its runtime to
+shut down (under ``ros2 launch`` its exit ends the launch).
 """
 
 from __future__ import annotations
 
 import json
+import math
+import os
 from pathlib import Path
 from typing import Any, ClassVar
 
 from gait_contract.errors import BagWriteError, ConfigError
 from gait_contract.node_api import NodeContext
-from gait_contract.topics import ALL_TOPICS, Topic
+from gait_contract.timing import ready_record
+from gait_contract.topics import (
+    ALL_TOPICS,
+    MPC_TORQUE_COMMAND,
+    PLANT_SEGMENT_ANGLES,
+    READY,
+    RUN_STATUS,
+    Topic,
+)
 from gait_record.bag import DEFAULT_CHUNK_SIZE, BagWriter
 
 __all__ = ['RecorderNode', 'parse_metadata_json']
@@ -47,7 +61,8 @@ class RecorderNode:
 
     Parameters: ``output_dir`` (the bag directory, must not exist), ``chunk_size`` (bytes
     per MCAP chunk; a hard kill loses at most one chunk), ``metadata_json`` (custom bag
-    metadata, a JSON object).
+    metadata, a JSON object), ``end_grace_s`` (wall s to wait after the run finished, for
+    messages still in flight; < 0 = never end by itself).
     """
 
     NAME: ClassVar[str] = 'recorder'
@@ -55,6 +70,7 @@ class RecorderNode:
         'output_dir': 'bag',
         'chunk_size': DEFAULT_CHUNK_SIZE,
         'metadata_json': '',
+        'end_grace_s': 0.5,
     }
 
     def __init__(self, ctx: NodeContext) -> None:
@@ -65,15 +81,42 @@ class RecorderNode:
             chunk_size = int(chunk_size)
         except (TypeError, ValueError):
             raise ConfigError('recorder.chunk_size', chunk_size, 'an integer') from None
+        self.end_grace_s = float(ctx.parameter('end_grace_s'))
+        if not math.isfinite(self.end_grace_s):
+            raise ConfigError('recorder.end_grace_s', self.end_grace_s, 'a finite number (s)')
         self._writer = BagWriter(
-            Path(str(ctx.parameter('output_dir'))), metadata=metadata, chunk_size=chunk_size)
+            Path(str(ctx.parameter('output_dir'))), metadata=metadata, chunk_size=chunk_size,
+            ros_distro=os.environ.get('ROS_DISTRO') or None)
+        self.ready = False
+        self.run_finished = False
+        self._end_at: float | None = None
         self.dropped = 0
         """Messages that could not be written (after ``close``, or a write error)."""
         self._warned = False
         for topic in ALL_TOPICS:
             self._writer.add_topic(topic)
             ctx.create_raw_subscription(topic, self._callback(topic))
+        ctx.create_subscription(RUN_STATUS, self._on_status)
+        self._pub_ready = ctx.create_publisher(READY)
+        ctx.create_wall_timer(0.05, self._on_wall)
         ctx.log('info', f'recording {len(ALL_TOPICS)} topics to {self._writer.path}')
+
+    def _on_status(self, record: Any) -> None:
+        if getattr(record, 'message', '') == 'finished' and not self.run_finished:
+            self.run_finished = True
+            if self.end_grace_s >= 0:
+                self._end_at = self._ctx.wall_s() + self.end_grace_s
+
+    def _on_wall(self) -> None:
+        ctx = self._ctx
+        if not self.ready and (ctx.publisher_count(PLANT_SEGMENT_ANGLES) > 0
+                               and ctx.publisher_count(MPC_TORQUE_COMMAND) > 0):
+            self.ready = True
+            self._pub_ready.publish(ready_record(ctx.name, float(ctx.now_s())))
+        if self._end_at is not None and ctx.wall_s() >= self._end_at:
+            self._end_at = None
+            self.close()
+            ctx.request_shutdown()
 
     def _callback(self, topic: Topic) -> Any:
         name = topic.name

@@ -25,12 +25,14 @@ from gait_contract.errors import BagReadError
 from gait_contract.joints import SEGMENTS, TORQUES, Stance, coordinates_from_segments
 from gait_contract.layouts import MPC_DIAGNOSTICS, TORQUE_COMMAND, SolveStatus
 from gait_contract.records import (
+    DiagnosticRecord,
     JointStateRecord,
     LineStrip,
     MarkerArrayRecord,
     MultiArrayRecord,
     StepPlan,
 )
+from gait_contract.timing import command_stamp
 
 __all__ = [
     'DRAWING_FRACTIONS',
@@ -191,6 +193,9 @@ class RunData:
     mocap_markers: tuple[MarkerArrayRecord, ...] = ()
     metadata: Mapping[str, str] = field(default_factory=dict)
     source: str = ''
+    run_status: Mapping[str, str] = field(default_factory=dict)
+    """The plant's last ``/gait/run_status`` (``state``, ``timing``, ``held_commands``,
+    ...); empty for a bag without one."""
 
     def __post_init__(self) -> None:
         object.__setattr__(self, 'plans', tuple(self.plans))
@@ -319,9 +324,13 @@ def run_from_messages(
     plans: dict[int, StepPlan] = {}
     torque_rows: list[tuple[float, NDArray[np.float64]]] = []
     diag_rows: list[NDArray[np.float64]] = []
+    status: tuple[float, dict[str, str]] | None = None
     for topic, _msg_type, log_time_ns, record in messages:
         try:
-            if topic in joint and isinstance(record, JointStateRecord):
+            if topic == topics.RUN_STATUS.name and isinstance(record, DiagnosticRecord):
+                if status is None or record.stamp_s >= status[0]:
+                    status = (record.stamp_s, {'state': record.message, **dict(record.values)})
+            elif topic in joint and isinstance(record, JointStateRecord):
                 joint[topic].append(record)
             elif topic in markers and isinstance(record, MarkerArrayRecord):
                 markers[topic].append(record)
@@ -331,8 +340,10 @@ def run_from_messages(
                 plan = StepPlan.from_array(record.data)
                 plans[plan.index] = plan
             elif topic == topics.MPC_TORQUE_COMMAND.name:
+                stamp = command_stamp(record)   # the tick it is for (else when it came)
                 for row in _columns(record, TORQUES):
-                    torque_rows.append((int(log_time_ns) * 1e-9, row))
+                    torque_rows.append((int(log_time_ns) * 1e-9 if stamp is None else stamp,
+                                        row))
             elif topic == topics.MPC_DIAGNOSTICS.name:
                 diag_rows.extend(_columns(record, MPC_DIAGNOSTICS.fields))
         except ValueError as err:
@@ -363,6 +374,7 @@ def run_from_messages(
         mocap_markers=tuple(sorted(markers[topics.MOCAP_MARKERS.name], key=lambda m: m.stamp_s)),
         metadata=dict(metadata or {}),
         source=source,
+        run_status=status[1] if status is not None else {},
     )
     run.window()  # fail now, with one line, when nothing overlaps
     return run

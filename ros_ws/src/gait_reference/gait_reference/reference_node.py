@@ -8,9 +8,10 @@ reordered into anatomical order for the plan's stance leg. With ``phases: double
 each step is referenced in two pieces (``gait_reference.phased``): the cubic Hermite between
 the plan's boundary states during double support (until the plan's toe off, brought forward by
 ``mpc.double_support.toe_off_lead_s`` as in the plant and the MPC), then the ballistic step
-from there to ``zT``. Nothing is published before the
-first plan starts or after the last step ends. A resonant or malformed plan is logged once
-(``warn``) and skipped; the node never raises on bad input.
+from there to ``zT``. Nothing is published before the first plan starts or after the last step
+ends. Once it holds every plan the playback announced on ``/gait/ready``, it says it is ready
+there too. A resonant or malformed plan is logged once (``warn``) and skipped; the node never
+raises on bad input.
 """
 
 from __future__ import annotations
@@ -26,7 +27,8 @@ from gait_contract.joints import SEGMENTS, segments_from_coordinates
 from gait_contract.node_api import NodeContext
 from gait_contract.records import JointStateRecord, StepPlan
 from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
-from gait_contract.topics import REFERENCE_SEGMENT_ANGLES, STEP_PLAN
+from gait_contract.timing import ready_record
+from gait_contract.topics import READY, REFERENCE_SEGMENT_ANGLES, STEP_PLAN
 from gait_model.config import ModelConfig
 from gait_model.double_support import TOE_OFF_LEAD_KEY, TOE_OFF_LEAD_S
 from gait_model.dynamics import linearisation
@@ -64,9 +66,28 @@ class ReferenceNode:
         self._warned: set[tuple[int, str]] = set()
         self.published = 0
         self.skipped_plans = 0
+        self._steps_expected: int | None = None
+        self.ready = False
         self._pub = ctx.create_publisher(REFERENCE_SEGMENT_ANGLES)
+        self._pub_ready = ctx.create_publisher(READY)
         ctx.create_subscription(STEP_PLAN, self._on_plan)
+        ctx.create_subscription(READY, self._on_ready)
         ctx.create_timer(1.0 / rate, self._on_timer)
+
+    def _on_ready(self, record: Any) -> None:
+        if getattr(record, 'name', '') == 'mocap_playback':
+            try:
+                self._steps_expected = int(dict(record.values)['steps'])
+            except (KeyError, TypeError, ValueError):
+                return
+            self._check_ready()
+
+    def _check_ready(self) -> None:
+        """Ready (``/gait/ready``) once it holds every plan the playback announced."""
+        if (not self.ready and self._steps_expected is not None
+                and len(self._plans) >= self._steps_expected):
+            self.ready = True
+            self._pub_ready.publish(ready_record(self._ctx.name, float(self._ctx.now_s())))
 
     # ------------------------------------------------------------------ callbacks
     def _warn_once(self, index: int, kind: str, message: str) -> None:
@@ -91,6 +112,7 @@ class ReferenceNode:
         pos = bisect.bisect_right(self._starts, plan.t_start_s)
         self._plans.insert(pos, plan)
         self._starts.insert(pos, plan.t_start_s)
+        self._check_ready()
 
     def _step_for(self, plan: StepPlan) -> BallisticStep | PhasedStep | None:
         if plan.index not in self._steps:

@@ -4,8 +4,9 @@
 ``gait_contract.node_api.NodeContext`` 1:1 onto one ``rclpy.node.Node``: contract QoS ->
 ``rclpy.qos.QoSProfile``, records <-> generated messages via ``gait_contract.conversions``,
 ``PARAMETERS`` -> ``declare_parameter`` (type from the default, as the local runtime checks),
-a run clock on the node's ROS clock (``RosContext``: t = 0 is the launch's common run start),
-the node's logger.
+the run clock = the node's ROS clock under ``use_sim_time`` (``RosContext``: the plant's
+``/clock``, t = 0 at the first step's heel strike, ``gait_contract.timing``), wall timers on
+the steady clock, the node's logger.
 
 Executor: a ``SingleThreadedExecutor``. Every node runs in its own process, so nothing is
 gained by threads, and one thread keeps the local runtime's guarantee that a node's callbacks
@@ -17,9 +18,10 @@ SIGINT and SIGTERM, which wakes the executor; spinning then ends (context not ok
 SIGINT handler is set to ``SIG_IGN`` first, so rclpy, which chains to the previous handler,
 raises no ``KeyboardInterrupt`` in the middle of a callback, and a second Ctrl-C (under
 ``ros2 launch`` in a terminal a node gets it twice: from the terminal's process group and
-from launch) cannot interrupt ``close()``. In every case the gait node's ``close()`` runs (the
-recorder finalises its bag), then the node is destroyed and the context shut down; the exit
-code is 0.
+from launch) cannot interrupt ``close()``. A node that calls ``request_shutdown`` (the recorder
+once the run has finished) ends its spin the same way. In every case the gait node's
+``close()`` runs (the recorder finalises its bag), then the node is destroyed and the context
+shut down; the exit code is 0.
 
 Importing this module does not import rclpy.
 """
@@ -29,6 +31,7 @@ from __future__ import annotations
 import signal
 import sys
 import threading
+import time
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
@@ -41,8 +44,6 @@ from gait_ros.types import RCLPY_TYPES
 __all__ = ['RosContext', 'run_node']
 
 ROS_MISSING = 'ROS 2 (rclpy) not found; source /opt/ros/jazzy/setup.bash'
-RUN_START = 'run_start_ns'
-"""The adapter's own parameter: ROS time (ns) of run time 0, the same for every node."""
 
 
 class _RosPublisher:
@@ -60,13 +61,9 @@ class _RosPublisher:
 class RosContext:
     """``NodeContext`` of one gait node on an rclpy ``Node`` (``node``).
 
-    The run clock: ``now_s()`` is ROS time minus the run start, so that all processes of a
-    launch agree on t = 0 as the local runtime's nodes do. The start is the adapter's own
-    parameter ``run_start_ns`` (ROS time, ns; the launch file gives every node the same
-    value); 0 means "when this node was created" (``ros2 run`` of one node). Timer callbacks
-    are skipped while the run clock is negative (the local runtime has no time before 0), and
-    a raw subscription's receive time is the run clock in ns, 0 for messages that arrive
-    before the start (e.g. latched step plans).
+    The run clock is the node's ROS clock with ``use_sim_time`` (``run_node`` sets it: every
+    node of the graph follows the plant's ``/clock``, DESIGN 6a): 0 until the plant starts
+    the run, then the run time of its tick. Wall timers use rclpy's steady clock.
     """
 
     def __init__(self, node: Any, parameters: dict[str, Any]) -> None:
@@ -77,15 +74,13 @@ class RosContext:
         self._to_message = to_message
         self._from_message = from_message
         self._logger = node.get_logger()
-        if RUN_START in parameters:
-            raise ValueError(f'{RUN_START} is the adapter\'s parameter; rename the node\'s')
+        self._pubs: dict[str, Any] = {}
+        self.shutdown_requested = False
         for key, default in parameters.items():   # type from the default, dotted names ok
             node.declare_parameter(key, default)
-        start = int(node.declare_parameter(RUN_START, 0).value)
-        self._start_ns = start if start > 0 else self._clock.now().nanoseconds
 
     def _run_ns(self) -> int:
-        return self._clock.now().nanoseconds - self._start_ns
+        return self._clock.now().nanoseconds
 
     @property
     def name(self) -> str:
@@ -96,6 +91,7 @@ class RosContext:
         """``Node.create_publisher(msg class, topic, QoSProfile of the topic)``."""
         pub = self._node.create_publisher(
             RCLPY_TYPES.msg_class(topic.msg_type), topic.name, to_rclpy_qos(topic.qos))
+        self._pubs[topic.name] = pub
         return _RosPublisher(pub, topic, self._to_message)
 
     def create_subscription(self, topic: Topic, callback: Callable[[Any], None]) -> None:
@@ -125,14 +121,35 @@ class RosContext:
             to_rclpy_qos(topic.qos), raw=True)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> None:
-        """``Node.create_timer(period_s, callback)``; ticks before the run start are skipped."""
-        def tick() -> None:
-            if self._run_ns() >= 0:
-                callback()
-        self._node.create_timer(period_s, tick)
+        """``Node.create_timer(period_s, callback)`` on the ROS (sim) clock."""
+        self._node.create_timer(period_s, callback)
+
+    def create_wall_timer(self, period_s: float, callback: Callable[[], None]) -> None:
+        """``Node.create_timer(period_s, callback, clock=Clock(STEADY_TIME))``."""
+        from rclpy.clock import Clock, ClockType
+
+        self._node.create_timer(period_s, callback,
+                                clock=Clock(clock_type=ClockType.STEADY_TIME))
+
+    def wall_s(self) -> float:
+        """``time.monotonic()`` (s)."""
+        return time.monotonic()
+
+    def subscription_count(self, topic: Topic) -> int:
+        """``Publisher.get_subscription_count()`` of this node's publisher on ``topic``."""
+        pub = self._pubs.get(topic.name)
+        return 0 if pub is None else int(pub.get_subscription_count())
+
+    def publisher_count(self, topic: Topic) -> int:
+        """``Node.count_publishers(topic)``."""
+        return int(self._node.count_publishers(topic.name))
+
+    def request_shutdown(self) -> None:
+        """Make ``run_node`` stop spinning (then ``close()`` and exit 0)."""
+        self.shutdown_requested = True
 
     def now_s(self) -> float:
-        """Run clock (s): ``Node.get_clock().now()`` minus the run start."""
+        """Run clock (s): ``Node.get_clock().now()`` (sim time of the plant's ``/clock``)."""
         return self._run_ns() / 1e9
 
     def parameter(self, name: str) -> Any:
@@ -171,13 +188,18 @@ def run_node(node_cls: Any, argv: Sequence[str] | None = None) -> int:
     if threading.current_thread() is threading.main_thread():
         signal.signal(signal.SIGINT, signal.SIG_IGN)  # rclpy's handler then only shuts down
     rclpy.init(args=args)
+    from rclpy.parameter import Parameter
+
     ros_node = gait_node = None
     try:
-        ros_node = rclpy.create_node(node_cls.NAME)
-        gait_node = node_cls(RosContext(ros_node, dict(node_cls.PARAMETERS)))
+        ros_node = rclpy.create_node(node_cls.NAME, parameter_overrides=[
+            Parameter('use_sim_time', Parameter.Type.BOOL, True)])   # the plant's /clock
+        ctx = RosContext(ros_node, dict(node_cls.PARAMETERS))
+        gait_node = node_cls(ctx)
         executor = SingleThreadedExecutor()
         executor.add_node(ros_node)
-        executor.spin()
+        while rclpy.ok() and not ctx.shutdown_requested:
+            executor.spin_once(timeout_sec=0.1)
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (GaitInputError, InvalidParameterTypeException) as err:

@@ -18,6 +18,7 @@ from typing import Any
 
 from gait_contract.errors import GaitInputError
 from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, SEED_PHASES, check_phases, end_tick
+from gait_contract.timing import LOCKSTEP, TIMING_KEY, TIMINGS, check_timing
 
 __all__ = ['RunOutcome', 'RunRequest', 'build_parameters', 'run_mode_label', 'run_pipeline']
 
@@ -43,6 +44,10 @@ class RunRequest:
     """Phase mode, one of ``gait_contract.schedule.PHASES`` (``seed``: single support only;
     ``double-support``: each step starts in double support); ``None`` = the configuration's
     (``seed`` by default)."""
+    timing: str | None = None
+    """Timing contract, one of ``gait_contract.timing.TIMINGS`` (``lockstep``: the plant
+    waits for each command; ``realtime``: one period of computation delay, compensated by
+    the MPC); ``None`` = the configuration's (``lockstep`` by default)."""
     config: Path | None = None
     """ROS 2 parameter YAML (the one ``ros2 launch`` uses); ``None`` = built-in defaults."""
     overrides: Mapping[str, Mapping[str, Any]] = field(default_factory=dict)
@@ -70,6 +75,8 @@ def _validate(req: RunRequest) -> None:
         raise GaitInputError(f'--mode {req.mode!r}: expected one of {", ".join(MODES)}')
     if req.phases is not None and req.phases not in PHASES:
         raise GaitInputError(f'--phases {req.phases!r}: expected one of {", ".join(PHASES)}')
+    if req.timing is not None and req.timing not in TIMINGS:
+        raise GaitInputError(f'--timing {req.timing!r}: expected one of {", ".join(TIMINGS)}')
     for name, value, lo, hi, unit in (('--mass', req.mass_kg, 20.0, 250.0, 'kg'),
                                       ('--height', req.height_m, 1.0, 2.5, 'm')):
         if value is not None and not (math.isfinite(value) and lo <= value <= hi):
@@ -107,6 +114,8 @@ def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[st
         cli['steps'] = int(req.steps)
     if req.phases is not None:
         cli['phases'] = str(req.phases)
+    if req.timing is not None:
+        cli[TIMING_KEY] = str(req.timing)
     params: dict[str, dict[str, Any]] = {}
     for cls in node_classes:
         declared = cls.PARAMETERS
@@ -162,6 +171,7 @@ def run_pipeline(
     params = build_parameters(req, classes)
     effective = _effective_parameters(classes, params)
     phases = _phase_mode(effective)
+    timing = _timing_mode(effective)
     if phases == DOUBLE_SUPPORT and effective['mpc'].get('mode') == 'tracking':
         raise GaitInputError(f'--phases {DOUBLE_SUPPORT} runs in predictive mode only (the '
                              'double-support MPC has no tracking); drop --mode tracking')
@@ -185,6 +195,7 @@ def run_pipeline(
             meta = {
                 'mode': run_mode_label(req.mode, phases),
                 'phases': phases,
+                'timing': timing,
                 'mocap': Path(req.mocap).name if req.mocap else 'default gait',
                 'subject': json.dumps({'mass_kg': effective['plant']['subject.mass_kg'],
                                        'height_m': effective['plant']['subject.height_m']},
@@ -245,6 +256,17 @@ def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
                 raise GaitInputError(f'the nodes disagree on {key} ({listed}); set it once, '
                                      'e.g. in a "/**" section')
     return phases
+
+
+def _timing_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
+    """The one timing of the graph: the plant and the MPC must agree."""
+    values = {node: p[TIMING_KEY] for node, p in effective.items() if TIMING_KEY in p}
+    modes = set(values.values())
+    if len(modes) > 1:
+        listed = ', '.join(f'{node}.timing={v!r}' for node, v in sorted(values.items()))
+        raise GaitInputError(f'the nodes disagree on the timing ({listed}); set it once, '
+                             'e.g. in a "/**" section or with --timing')
+    return check_timing(modes.pop()) if modes else LOCKSTEP
 
 
 SHARED_DOUBLE_SUPPORT_KEYS: tuple[str, ...] = (

@@ -28,6 +28,20 @@ Semantics (the ROS graph behaves the same way up to scheduling jitter):
   the timer whose callback started its chain (directly or through other subscriptions); a
   subscription callback longer than that period is a miss too. Deliveries not started by a
   timer (publishing in a constructor, latched history for a node being added) have no deadline.
+* **Sim time (``/clock``).** Once a node creates a publisher on ``/clock``
+  (``gait_contract.topics.CLOCK``, the plant), the runtime runs as a ROS graph with
+  ``use_sim_time``: time moves only when that node publishes a clock, and at each jump every
+  timer due by then fires once, at the new time (as rcl fires a timer that missed periods:
+  once, skipping the rest), before the next queued message is delivered. Without a clock
+  publisher the runtime's own clock moves from timer to timer as above.
+* **Wall time.** ``create_wall_timer`` timers run on a simulated wall clock. With a clock
+  publisher, wall time passes only while the graph is idle (no message queued): then the
+  earliest wall timer fires, as in a real process where nothing would happen until it. So a
+  node that waits for a message that never comes sees its wall-clock deadline pass, in a
+  deterministic way; ``idle_limit_s`` of wall time without any progress of the clock ends
+  the run (a node that never became ready). Without a clock publisher wall timers are
+  ordinary timers on the one clock. A node's ``request_shutdown`` stops the run, as the
+  recorder's exit ends ``ros2 launch``.
 * **Pacing.** ``paced=True`` sleeps before each tick so that simulated time follows wall time
   times ``rate`` (2.0 = twice real time); a late tick is not skipped, the clock never waits
   for a slow callback to be dropped.
@@ -44,14 +58,14 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
-from gait_contract.topics import Topic
+from gait_contract.topics import CLOCK, Topic
 from gait_sim.params import resolve_parameters
 
 __all__ = ['CallbackKey', 'CallbackStats', 'LocalRuntime', 'RuntimeStats']
 
 CallbackKey = tuple[str, str, str | float]
 """``(node name, kind, topic name or timer period in s)``; kind is ``'timer'``,
-``'subscription'`` or ``'raw_subscription'``."""
+``'wall_timer'``, ``'subscription'`` or ``'raw_subscription'``."""
 
 LOG_LEVELS: dict[str, int] = {
     'debug': logging.DEBUG, 'info': logging.INFO, 'warn': logging.WARNING,
@@ -138,10 +152,12 @@ class _Subscription:
 
 
 class _Timer:
-    __slots__ = ('anchor_ns', 'callback', 'k', 'key', 'node_index', 'period_s', 'seq', 'stats')
+    __slots__ = ('anchor_ns', 'callback', 'k', 'key', 'node_index', 'period_s', 'seq', 'stats',
+                 'wall')
 
     def __init__(self, node_index: int, seq: int, key: CallbackKey, period_s: float,
-                 anchor_ns: int, callback: Callable[[], None]) -> None:
+                 anchor_ns: int, callback: Callable[[], None], wall: bool = False) -> None:
+        self.wall = wall
         self.node_index = node_index
         self.seq = seq
         self.key = key
@@ -153,6 +169,11 @@ class _Timer:
 
     def due_ns(self) -> int:
         return self.anchor_ns + round(self.k * self.period_s * 1e9)
+
+    def skip_to(self, now_ns: int) -> None:
+        """Advance ``k`` to the first call after ``now_ns`` (rcl skips missed periods)."""
+        while self.due_ns() <= now_ns:
+            self.k += 1
 
 
 class _Publisher:
@@ -171,6 +192,9 @@ class _Publisher:
         """Check ``record`` for this topic's message type and queue it for every subscriber."""
         rt = self._rt
         topic = self.topic
+        if topic.name == CLOCK.name:
+            rt._check(record, topic.msg_type)
+            rt._clock_to(round(record.stamp_s * 1e9))
         message = _Message(topic, record, rt._now_ns)
         subs = rt._subs.get(topic.name)
         if subs and any(sub.raw for sub in subs):
@@ -202,9 +226,12 @@ class _Context:
         return self._name
 
     def create_publisher(self, topic: Topic) -> _Publisher:
-        self._rt._register_type(topic)
-        pub = _Publisher(self._rt, self._index, topic)
-        self._rt._pubs.setdefault(topic.name, []).append(pub)
+        rt = self._rt
+        rt._register_type(topic)
+        pub = _Publisher(rt, self._index, topic)
+        rt._pubs.setdefault(topic.name, []).append(pub)
+        if topic.name == CLOCK.name and not rt._clocked:
+            rt._use_sim_time()
         return pub
 
     def create_subscription(self, topic: Topic, callback: Callable[[Any], None]) -> None:
@@ -216,16 +243,42 @@ class _Context:
         self._rt._add_subscription(self._index, self._name, topic, callback, raw=True)
 
     def create_timer(self, period_s: float, callback: Callable[[], None]) -> None:
+        self._timer(period_s, callback, wall=False)
+
+    def create_wall_timer(self, period_s: float, callback: Callable[[], None]) -> None:
+        self._timer(period_s, callback, wall=True)
+
+    def _timer(self, period_s: float, callback: Callable[[], None], *, wall: bool) -> None:
         if not (math.isfinite(period_s) and period_s > 0):
             raise ValueError(f'{self._name}: timer period must be > 0 s, got {period_s!r}')
         rt = self._rt
         rt._timer_seq += 1
-        timer = _Timer(self._index, rt._timer_seq, (self._name, 'timer', float(period_s)),
-                       float(period_s), rt._now_ns, callback)
+        wall_heap = wall and rt._clocked
+        timer = _Timer(self._index, rt._timer_seq,
+                       (self._name, 'wall_timer' if wall else 'timer', float(period_s)),
+                       float(period_s), rt._wall_ns if wall_heap else rt._now_ns, callback,
+                       wall=wall)
         rt._push(timer)
 
     def now_s(self) -> float:
         return self._rt.now_s
+
+    def wall_s(self) -> float:
+        rt = self._rt
+        return (rt._wall_ns if rt._clocked else rt._now_ns) / 1e9
+
+    def subscription_count(self, topic: Topic) -> int:
+        rt = self._rt
+        if topic.name == CLOCK.name:   # every node of the runtime follows its clock
+            return sum(1 for i, _ in enumerate(rt._nodes) if i != self._index)
+        return len(rt._subs.get(topic.name, ()))
+
+    def publisher_count(self, topic: Topic) -> int:
+        return len(self._rt._pubs.get(topic.name, ()))
+
+    def request_shutdown(self) -> None:
+        self._rt._shutdown_requests.add(self._name)
+        self._rt.request_stop()   # as the launch file: the recorder's exit ends the run
 
     def parameter(self, name: str) -> Any:
         try:
@@ -260,6 +313,8 @@ class LocalRuntime:
         rate: pacing speed-up (simulated s per wall s), > 0; only with ``paced``.
         clock: wall clock in s (default ``time.perf_counter``); replaceable for tests.
         sleep: sleep function in s (default ``time.sleep``); replaceable for tests.
+        idle_limit_s: with a clock publisher, wall time (simulated, idle) without any clock
+            progress after which ``run`` gives up (a node that never became ready).
 
     Example::
 
@@ -280,6 +335,7 @@ class LocalRuntime:
         rate: float = 1.0,
         clock: Callable[[], float] = time.perf_counter,
         sleep: Callable[[float], None] = time.sleep,
+        idle_limit_s: float = 60.0,
     ) -> None:
         if not (math.isfinite(rate) and rate > 0):
             raise ValueError(f'pacing rate must be > 0, got {rate!r}')
@@ -306,6 +362,17 @@ class LocalRuntime:
         self._wall_s = 0.0
         self._stop = False
         self._closed = False
+        self._clocked = False
+        self._pending_clock_ns: int | None = None
+        self._timers_due = False
+        self._wall_ns = 0
+        self._wall_heap: list[tuple[int, int, int, _Timer]] = []
+        self._until_ns = 0
+        self._idle_limit_ns = round(idle_limit_s * 1e9)
+        self._shutdown_requests: set[str] = set()
+        self._pace: tuple[float, int] = (0.0, 0)
+        self._progress: Callable[[float], None] | None = None
+        self._last_progress = 0.0
 
     # -- public API -------------------------------------------------------------------------
 
@@ -323,6 +390,16 @@ class LocalRuntime:
     def nodes(self) -> dict[str, Any]:
         """The nodes added so far, by name, in add order."""
         return dict(self._nodes)
+
+    @property
+    def sim_time(self) -> bool:
+        """True once a node publishes ``/clock`` (time then follows it)."""
+        return self._clocked
+
+    @property
+    def shutdown_requests(self) -> frozenset[str]:
+        """Names of the nodes that called ``request_shutdown`` (their work is done)."""
+        return frozenset(self._shutdown_requests)
 
     @property
     def stop_requested(self) -> bool:
@@ -392,7 +469,31 @@ class LocalRuntime:
         clock = self._clock
         wall0 = clock()
         sim0 = self._now_ns
-        last_progress = wall0
+        self._until_ns = until_ns
+        self._pace = (wall0, sim0)
+        self._progress = progress
+        self._last_progress = wall0
+        if self._clocked:
+            self._run_clocked(until_ns)
+        else:
+            self._run_timers(until_ns)
+        self._chain_period_s = None
+        if not self._stop and not self._clocked:
+            self._now_ns = max(self._now_ns, until_ns)
+        self._wall_s += clock() - wall0
+        if progress is not None:
+            progress(self.now_s)
+        return self.stats()
+
+    def _report_progress(self) -> None:
+        if self._progress is not None:
+            now = self._clock()
+            if now - self._last_progress >= 0.05:
+                self._last_progress = now
+                self._progress(self.now_s)
+
+    def _run_timers(self, until_ns: int) -> None:
+        """Without a clock publisher: the clock moves from timer to timer."""
         self._drain()
         heap = self._heap
         while heap and not self._stop:
@@ -400,28 +501,92 @@ class LocalRuntime:
             if due_ns > until_ns:
                 break
             heapq.heappop(heap)
-            if self._paced:
-                delay = wall0 + (due_ns - sim0) / 1e9 / self._rate - clock()
-                if delay > 0:
-                    self._sleep(delay)
+            self._pace_to(due_ns)
             self._now_ns = due_ns
             timer.k += 1
             self._push(timer)
-            self._chain_period_s = timer.period_s
-            self._call(timer, timer.period_s, timer.callback)
+            self._fire(timer)
             self._drain()
-            if progress is not None:
-                now = clock()
-                if now - last_progress >= 0.05:
-                    last_progress = now
-                    progress(self.now_s)
+            self._report_progress()
+
+    def _run_clocked(self, until_ns: int) -> None:
+        """With a clock publisher: messages, clock jumps, and wall timers when idle."""
+        progress_wall = self._wall_ns
+        progress_sim = self._now_ns
+        while not self._stop:
+            self._drain()
+            if self._stop or self._pending_clock_ns is not None:
+                break   # stopped, or the clock would pass until_ns
+            if self._now_ns >= until_ns and not self._queue:
+                break
+            if not self._wall_heap:
+                break
+            if self._now_ns != progress_sim:
+                progress_sim, progress_wall = self._now_ns, self._wall_ns
+            elif self._wall_ns - progress_wall >= self._idle_limit_ns:
+                logging.getLogger('gait_sim.runtime').warning(
+                    'no progress of the clock for %.0f s of wall time at t = %.3f s '
+                    '(a node not ready?); stopping', self._idle_limit_ns / 1e9, self.now_s)
+                break
+            due_ns, _, _, timer = heapq.heappop(self._wall_heap)
+            self._wall_ns = due_ns
+            timer.k += 1
+            self._push(timer)
+            self._fire(timer)
+
+    def _pace_to(self, sim_ns: int) -> None:
+        if self._paced:
+            wall0, sim0 = self._pace
+            delay = wall0 + (sim_ns - sim0) / 1e9 / self._rate - self._clock()
+            if delay > 0:
+                self._sleep(delay)
+
+    def _fire(self, timer: _Timer) -> None:
+        self._chain_period_s = timer.period_s
+        self._call(timer, timer.period_s, timer.callback)
         self._chain_period_s = None
-        if not self._stop:
-            self._now_ns = max(self._now_ns, until_ns)
-        self._wall_s += clock() - wall0
-        if progress is not None:
-            progress(self.now_s)
-        return self.stats()
+
+    def _clock_to(self, target_ns: int) -> None:
+        """A ``/clock`` message: time jumps now, the timers it makes due fire later.
+
+        What the publisher sends next is stamped with the new time; the due timers fire
+        after the publishing callback (``_apply_clock``).
+        """
+        if target_ns <= self._now_ns:
+            return
+        if target_ns > self._until_ns:
+            self._pending_clock_ns = target_ns   # past this run: applied by the next one
+            return
+        self._now_ns = target_ns
+        self._timers_due = True
+
+    def _apply_clock(self) -> bool:
+        """Fire the timers a clock jump made due (once each, at the new time).
+
+        Returns False while a jump past ``until`` is pending (the run stops there).
+        """
+        pending = self._pending_clock_ns
+        if pending is not None:
+            if pending > self._until_ns:
+                return False
+            self._pending_clock_ns = None
+            self._clock_to(pending)
+        if not self._timers_due:
+            return True
+        self._timers_due = False
+        now = self._now_ns
+        self._pace_to(now)
+        heap = self._heap
+        fired = []
+        while heap and heap[0][0] <= now:
+            fired.append(heapq.heappop(heap)[3])
+        for timer in fired:
+            timer.skip_to(now)
+            self._push(timer)
+        for timer in fired:
+            self._fire(timer)
+        self._report_progress()
+        return True
 
     def stats(self) -> RuntimeStats:
         """A snapshot of the statistics so far."""
@@ -452,6 +617,7 @@ class LocalRuntime:
                 except Exception as err:  # close the others, then raise the first
                     errors.append(err)
         self._heap.clear()
+        self._wall_heap.clear()
         self._queue.clear()
         if errors:
             raise errors[0]
@@ -465,7 +631,18 @@ class LocalRuntime:
     # -- internals --------------------------------------------------------------------------
 
     def _push(self, timer: _Timer) -> None:
-        heapq.heappush(self._heap, (timer.due_ns(), timer.node_index, timer.seq, timer))
+        heap = self._wall_heap if timer.wall and self._clocked else self._heap
+        heapq.heappush(heap, (timer.due_ns(), timer.node_index, timer.seq, timer))
+
+    def _use_sim_time(self) -> None:
+        """A clock publisher exists: wall timers move to their own (idle) clock."""
+        self._clocked = True
+        walls = [e[3] for e in self._heap if e[3].wall]
+        self._heap = [e for e in self._heap if not e[3].wall]
+        heapq.heapify(self._heap)
+        for timer in walls:   # re-anchored on the wall clock, from now
+            timer.anchor_ns, timer.k = self._wall_ns, 1
+            self._push(timer)
 
     def _register_type(self, topic: Topic) -> None:
         known = self._types_by_topic.setdefault(topic.name, topic.msg_type)
@@ -490,6 +667,8 @@ class LocalRuntime:
                 table[key] = [i for i in items if i.node_index != index]
         self._heap = [e for e in self._heap if e[3].node_index != index]
         heapq.heapify(self._heap)
+        self._wall_heap = [e for e in self._wall_heap if e[3].node_index != index]
+        heapq.heapify(self._wall_heap)
         self._queue = deque(e for e in self._queue if e[0].node_index != index)
 
     def _call(self, owner: _Timer | _Subscription, period_s: float | None,
@@ -520,7 +699,12 @@ class LocalRuntime:
     def _drain(self) -> None:
         queue = self._queue
         call = self._call
-        while queue and not self._stop:
+        while not self._stop:
+            if (self._timers_due or self._pending_clock_ns is not None) and (
+                    not self._apply_clock()):
+                return
+            if not queue:
+                return
             sub, message, period_s = queue.popleft()
             previous = self._chain_period_s
             self._chain_period_s = period_s

@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from gait_contract.schedule import PHASES
+from gait_contract.timing import TIMINGS
 from gait_sim.cli._types import existing_file, positive_float, positive_int
 
 DESCRIPTION = 'run the node graph offline and write bag, metrics, figures'
@@ -25,6 +26,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='seed: single support only, the seed\'s model; double-support: '
                              'each step starts in double support (both feet loaded) until toe '
                              'off; default: the configuration\'s (seed)')
+    parser.add_argument('--timing', metavar='{' + ','.join(TIMINGS) + '}',
+                        help='lockstep: the plant waits for each tick\'s command (the '
+                             'deterministic simulation, as `ros2 launch` by default); realtime: '
+                             'the MPC solves for the next tick from a one-period prediction, as '
+                             'a real-time deployment must; default: the configuration\'s '
+                             '(lockstep)')
     parser.add_argument('--config', type=existing_file, metavar='YAML',
                         help='ROS 2 parameter file (the one the launch file uses)')
     parser.add_argument('--out', type=Path, required=True, metavar='DIR',
@@ -49,7 +56,7 @@ def main(args: argparse.Namespace) -> int:
         raise GaitInputError('--rate paces the clock for --live only; add --live or drop --rate')
     req = RunRequest(out_dir=args.out, mocap=args.mocap, mass_kg=args.mass,
                      height_m=args.height, steps=args.steps, mode=args.mode,
-                     phases=args.phases, config=args.config,
+                     phases=args.phases, timing=args.timing, config=args.config,
                      paced=args.live, rate=args.rate or 1.0)
     if args.live:
         from gait_sim.live import LiveServer
