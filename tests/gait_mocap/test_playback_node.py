@@ -103,7 +103,7 @@ def test_default_gait_plays_plans_then_frames() -> None:
                                             STEP_PLAN.name, CAPTURED_BOUNDARIES.name,
                                             READY.name}
     (ready,) = (r for _, r in ctx.published[READY.name])
-    assert ready.name == 'mocap_playback' and dict(ready.values) == {'steps': '3'}
+    assert ready.name == 'mocap_playback' and dict(ready.values)['steps'] == '3'
     captured = [StepPlan.from_array(r.data) for _, r in ctx.published[CAPTURED_BOUNDARIES.name]]
     assert [p.index for p in captured] == [0, 1, 2]
     for cap, plan in zip(captured, node.plans, strict=True):   # boundary postures only

@@ -177,18 +177,26 @@ def test_the_clock_waits_for_every_awaited_node_and_the_announced_plans():
     assert node.started and len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1
 
 
-def test_realtime_ticks_on_the_wall_clock_with_the_newest_command():
-    bus, _, node, _period, wall_tick = _start(timing='realtime')
+def test_realtime_ticks_on_the_wall_clock_with_the_command_fixed_at_each_tick_start():
+    bus = Bus()
+    ctx = FakeContext(PlantNode, bus, {AWAIT_KEY: '', 'timing': 'realtime'})
+    node = PlantNode(ctx)
+    for p in (PLAN0, PLAN1):
+        bus.deliver(STEP_PLAN, p.to_record())
     tau = np.arange(1.0, 7.0)
-    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 0))   # for tick 0
-    bus.deliver(MPC_TORQUE_COMMAND, _command(2 * tau, 1))   # for tick 1: waits
-    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1   # nobody waits for commands...
-    wall_tick()                                              # ...the wall clock ticks
+    bus.deliver(MPC_TORQUE_COMMAND, _command(tau, 0))      # the MPC's first, before the start
+    (_, wall_tick), = ctx.wall_timers
+    wall_tick()                                              # start: tick 0's command fixed
+    bus.deliver(MPC_TORQUE_COMMAND, _command(2 * tau, 1))  # in time for tick 1
+    assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 1     # nobody waits for commands...
+    wall_tick()                                              # ...the wall clock ends tick 0
+    np.testing.assert_allclose(node.gate.last, 2 * tau)     # tick 1's, fixed as it began
+    bus.deliver(MPC_TORQUE_COMMAND, _command(5 * tau, 1))  # too late: tick 1 is fixed
+    wall_tick()                                              # ends tick 1; tick 2: none, held
     wall_tick()
-    wall_tick()                                              # tick 2: no command, held
     assert len(bus.on(PLANT_SEGMENT_ANGLES.name)) == 4
-    assert node.missed_commands == 1
-    np.testing.assert_allclose(node.gate.last, 2 * tau)
+    assert node.missed_commands == 2                         # ticks 2 and 3 held the last one
+    np.testing.assert_allclose(node.gate.last, 5 * tau)    # (the newest, at tick 2's start)
 
 
 # -- phases=double-support ------------------------------------------------------------------

@@ -55,7 +55,7 @@ class FakeContext:
         return _Pub()
 
     def create_subscription(self, topic: Topic, callback: Any) -> None:
-        assert topic == RUN_STATUS, 'the recorder decodes only the run status'
+        assert topic in (RUN_STATUS, READY), 'the recorder decodes only the run protocol'
         self.decoded[topic.name] = callback
 
     def create_raw_subscription(self, topic: Topic, callback: Callable[[bytes, int], None]) -> None:

@@ -197,6 +197,17 @@ def test_the_recorders_shutdown_request_ends_a_run_after_the_last_step(tmp_path:
         assert rt.nodes['recorder'].writer.finished
     assert status == ['running', 'finished']   # ('waiting' went out while it was added)
     assert rt.now_s == pytest.approx(end_tick(rt.nodes['mocap_playback'].plans, 100.0) / 100.0)
+    # without gait-sim run's metadata, the recorder describes the run from what the nodes
+    # announced, in the pipeline's formats (so a ros2 launch bag compares like a local one)
+    from gait_record.bag import bag_metadata
+
+    meta = bag_metadata(tmp_path / 'bag')
+    assert {k: meta[k] for k in ('mode', 'phases', 'timing', 'mocap', 'steps',
+                                 'parameter_set', 'rate_hz', 'subject')} == {
+        'mode': 'predictive', 'phases': 'seed', 'timing': 'lockstep', 'mocap': 'default gait',
+        'steps': '1', 'parameter_set': 'de_leva', 'rate_hz': '100.0',
+        'subject': '{"height_m": 1.78, "mass_kg": 70.0}'}
+    assert meta['wall_clock_start_utc'].startswith('20')
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason='../shared/data/mocap/cmu is not there')
@@ -242,4 +253,7 @@ def test_step_plans_are_unchanged_by_the_ready_protocol() -> None:
     with rt:
         rt.add_node(Listener)    # a late joiner gets the latched plans and the ready
     assert [p.index for p in got] == [0, 1] and len(playback.plans) == 2
-    assert [(r.name, dict(r.values)) for r in ready] == [('mocap_playback', {'steps': '2'})]
+    (only,) = ready
+    assert only.name == 'mocap_playback' and dict(only.values) == {
+        'steps': '2', 'mocap': 'default gait', 'mass_kg': '70.0', 'height_m': '1.78',
+        'parameter_set': 'de_leva'}

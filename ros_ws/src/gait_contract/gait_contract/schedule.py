@@ -25,6 +25,7 @@ __all__ = [
     'SEED_PHASES',
     'active_plan',
     'check_phases',
+    'run_mode_label',
     'end_tick',
     'quantise_plan',
     'quantise_plans',
@@ -46,6 +47,15 @@ def check_phases(value: object, key: str = 'phases') -> str:
     if not isinstance(value, str) or value not in PHASES:
         raise ConfigError(key, value, 'one of ' + ', '.join(PHASES))
     return value
+
+
+def run_mode_label(mode: str, phases: str) -> str:
+    """The run's ``mode`` label in a bag's metadata (so in ``metrics.json`` and the report).
+
+    The seed phases keep the plain mode (``predictive``/``tracking``, DESIGN section 11);
+    another phase mode is appended: ``predictive, double-support``.
+    """
+    return mode if phases == SEED_PHASES else f'{mode}, {phases}'
 
 
 def tick(t_s: float, rate_hz: float) -> int:

@@ -60,7 +60,8 @@ RELIABLE = QosProfile()
 LATCHED = QosProfile(depth=100, transient_local=True)
 """The step plan: every step's plan stays available to late-joining subscribers."""
 LATCHED_LAST = QosProfile(depth=1, transient_local=True)
-"""A state: late joiners get the newest message of each publisher."""
+"""A state: late joiners get the newest message (one history for all publishers: a reader of
+several publishers keeps only the newest message of any of them)."""
 
 
 class Topic(NamedTuple):
@@ -116,8 +117,9 @@ CLOCK = Topic(
     '/clock', CLOCK_TYPE, RELIABLE, 'plant',
     'Run time (s) of the plant\'s current tick; every node runs with use_sim_time.')
 READY = Topic(
-    '/gait/ready', DIAGNOSTIC_ARRAY, LATCHED_LAST, '',
-    'One status per node once it is ready (subscriptions matched, solver presolved).')
+    '/gait/ready', DIAGNOSTIC_ARRAY, QosProfile(depth=16, transient_local=True), '',
+    'One status per node once it is ready (subscriptions matched, solver presolved); '
+    'each node publishes once, and the depth keeps every node\'s for a late joiner.')
 
 ALL_TOPICS: tuple[Topic, ...] = (
     MOCAP_SEGMENT_ANGLES,

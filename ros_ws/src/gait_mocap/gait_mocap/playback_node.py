@@ -9,7 +9,9 @@ rad/s, names ``SEGMENTS``) and, if ``publish_markers``, a ``/mocap/markers`` sti
 It also publishes, latched, ``/gait/captured_boundaries``: per step the capture's own
 heel-strike states with their finite-difference rates (``captured_boundary_plans``; boundary
 values only), which the double-support MPC's reference needs, so that no other node opens the
-capture file, and ``/gait/ready`` with the number of steps (``steps``), once all is sent.
+capture file, and ``/gait/ready`` once all is sent, with the number of steps (``steps``) and
+the run's description for the recorder's bag metadata (``mocap`` file name, ``mass_kg``,
+``height_m``, ``parameter_set``).
 The run clock is the runtime clock minus its value at construction; run time 0 is the first
 step's heel strike (mocap time ``schedule.t0_s``). After the window it publishes nothing.
 
@@ -28,6 +30,7 @@ not a message: ``gait-sim run`` turns it into one line and exit code 2).
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any, ClassVar
 
 from gait_contract.errors import ConfigError, GaitInputError
@@ -126,8 +129,12 @@ class PlaybackNode:
                         f'{self.playback.n_samples} samples at {1.0 / self.playback.period_s:g} Hz'
                         f', phases={self.phases}')
         ctx.create_timer(self.playback.period_s, self._tick)
-        ctx.create_publisher(READY).publish(
-            ready_record(self.NAME, 0.0, steps=len(self.plans)))
+        source = str(ctx.parameter('mocap_file'))
+        ctx.create_publisher(READY).publish(ready_record(
+            self.NAME, 0.0, steps=len(self.plans),
+            mocap=Path(source).name if source else 'default gait',
+            mass_kg=repr(config.mass_kg), height_m=repr(config.height_m),
+            parameter_set=config.parameter_set))
 
     def _tick(self) -> None:
         if self._closed or self._next >= self.playback.n_samples:

@@ -16,9 +16,12 @@ plant), maps the anatomical angles and rates to that step's model coordinates, s
 The command is stamped with its tick (``gait_contract.timing``): ``timing='lockstep'``
 (default) solves from the received state and stamps the command with the state's tick;
 ``'realtime'`` compensates one period of computation delay: it predicts the state one period
-ahead (``DelayCompensation``: the plant model integrated over the period with the command
-already sent for the current tick, through the heel strike if the step changes there),
-solves from that and stamps the command with the next tick; its first command (the first
+ahead (``DelayCompensation``: the plant model integrated over the period with the command the
+plant holds over the current tick, as far as the MPC can tell from when it sent its commands,
+through the heel strike if the step changes there),
+solves from that and stamps the command with the next tick (a state whose tick the plant's
+clock has already passed is skipped: its answer would be late; counted in
+``stale_states``); its first command (the first
 step's start tick, from the step's planned start state) is sent before it reports ready. A
 second state with the same stamp gets the last command again without a new solve. After the
 last step's end nothing is published. It reports ``/gait/ready`` once it holds every plan
@@ -44,6 +47,7 @@ received plans, ``'none'`` no reference.
 
 from __future__ import annotations
 
+from collections import deque
 from collections.abc import Mapping
 from typing import Any, ClassVar
 
@@ -237,7 +241,11 @@ class MpcNode:
         self._captured: dict[int, StepPlan] = {}
         self._steps_expected: int | None = None
         self._sent: tuple[int, np.ndarray] | None = None   # (tick, torques) last sent
+        self._history: deque[tuple[int, int, np.ndarray]] = deque(maxlen=8)
+        """Realtime: ``(tick it is for, clock tick when sent, torques)`` of the last commands."""
         self.ready = False
+        self.stale_states = 0
+        """Realtime: states skipped because the plant's clock had passed them."""
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
         self._targets: dict[int, tuple[StepPlan, StepPlan]] = {}   # index -> (plan, target)
@@ -302,13 +310,15 @@ class MpcNode:
             self._first_command(self._qplans[0])
         self.ready = True
         self._pub_ready.publish(ready_record(ctx.name, float(ctx.now_s()),
-                                             solver=self.settings.solver))
+                                             solver=self.settings.solver,
+                                             mode=self.settings.mode, phases=self.phases,
+                                             timing=self.timing))
 
     def _first_command(self, plan: StepPlan) -> None:
         """Realtime: the command of the first tick, from the step's planned start state."""
         k = tick(plan.t_start_s, self.rate_hz)
         x = np.concatenate([plan.z0, plan.dz0])
-        self._solve_and_publish(k, x, plan)
+        self._solve_and_publish(k, x, plan, before_start=True)
 
     def _warn_once(self, key: str, message: str) -> None:
         self.bad_messages += 1
@@ -399,18 +409,36 @@ class MpcNode:
                 and any(p.index not in self._prepared for p in self._qplans)):
             self._prepare_all()
         kc = command_tick(k, self.timing)
+        if self.delay is not None and tick(float(self._ctx.now_s()), self.rate_hz) > k:
+            # realtime, and the plant has moved on: an answer would come after its tick
+            self.stale_states += 1
+            self._warn_once('stale', f'skipping the state of t = {t:.3f} s: the plant is at '
+                                     f't = {self._ctx.now_s():.3f} s (the MPC is behind)')
+            self.bad_messages -= 1   # (not malformed)
+            return
         if self.delay is not None:   # realtime: solve for the next tick from its prediction
             nxt = active_plan(self._qplans, kc / self.rate_hz, self.rate_hz)
             if nxt is None:
                 self._last = (k, np.zeros(0))
                 return   # the walk ends at the next tick: no command is needed
-            sent = self._sent[1] if self._sent is not None and self._sent[0] <= k else None
-            held = sent if sent is not None else np.zeros(len(TORQUE_COMMAND.fields))
-            x = self.delay.predict(x, plan, t, held, nxt)
+            x = self.delay.predict(x, plan, t, self._applied_at(k), nxt)
             plan = nxt
         self._last = (k, self._solve_and_publish(kc, x, plan))
 
-    def _solve_and_publish(self, kc: int, x: np.ndarray, plan: StepPlan) -> np.ndarray:
+    def _applied_at(self, k: int) -> np.ndarray:
+        """Realtime: the command the plant holds over tick ``k``, as far as the MPC can tell.
+
+        The plant fixes it when its clock reaches ``t_k``: the newest command stamped at or
+        before ``k`` that it had by then, i.e. one sent while the clock was still before
+        ``t_k`` (a late one was held back; zeros before the first).
+        """
+        known = [(kc, tau) for kc, sent, tau in self._history if kc <= k and sent < k]
+        if not known:
+            return np.zeros(len(TORQUE_COMMAND.fields))
+        return max(known, key=lambda item: item[0])[1]
+
+    def _solve_and_publish(self, kc: int, x: np.ndarray, plan: StepPlan, *,
+                           before_start: bool = False) -> np.ndarray:
         """Solve at tick ``kc`` from ``x`` (coordinates of ``plan``); publish, stamped ``kc``.
 
         Returns the six torques sent (N·m, order ``TORQUES``).
@@ -421,6 +449,8 @@ class MpcNode:
         self.result = result
         tau = torques_from_inputs(result.w, plan.stance)
         self._sent = (kc, tau)
+        sent = kc - 1 if before_start else tick(float(self._ctx.now_s()), self.rate_hz)
+        self._history.append((kc, sent, tau))
         self._pub_torque.publish(command_record(tau, t))
         rows = np.column_stack([result.prediction_times_s,
                                 segments_from_coordinates(result.prediction, plan.stance)])

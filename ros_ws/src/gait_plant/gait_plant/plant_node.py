@@ -18,9 +18,10 @@ last step's end state ``/gait/run_status`` says ``finished`` (with the ticks, he
 commands) and the node publishes nothing more. ``timing='lockstep'`` (default): the next tick
 is integrated as soon as the command stamped with the current tick arrives, or after
 ``clock.deadline_s`` of wall time without it (the last command held, a missed deadline
-counted); ``'realtime'``: a wall-clock timer at ``plant.rate_hz`` integrates each tick with the
-newest command stamped at or before it. A malformed message is logged once and counted; the
-node never raises on bad input.
+counted); ``'realtime'``: a wall-clock timer at ``plant.rate_hz`` ends each tick: it
+integrates the tick with the command fixed when the tick began (the newest one stamped at or
+before it then), publishes the new state and fixes the next tick's command in the same way.
+A malformed message is logged once and counted; the node never raises on bad input.
 
 ``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) integrates ``Plant``
 (single support, the swing-ankle torque zeroed); ``'double-support'`` integrates
@@ -199,6 +200,7 @@ class PlantNode:
         else:
             self.plant = Plant(model, self.settings)
         self.gate = CommandGate(self.timing, self.rate_hz)
+        self._chosen: np.ndarray | None = None   # realtime: the command of the current tick
         self._plans: dict[int, StepPlan] = {}
         self._qplans: tuple[StepPlan, ...] = ()
         self._current: StepPlan | None = None
@@ -301,6 +303,12 @@ class PlantNode:
         self._pub_clock.publish(ClockRecord(self.plant.t_s))
         self._begin_tick()
         self._publish()
+        self._choose()
+
+    def _choose(self) -> None:
+        """Realtime: fix the command of the tick that starts now (the newest one here)."""
+        if self.timing != LOCKSTEP:
+            self._chosen = self.gate.take(self._tick())[0]
 
     def _begin_tick(self) -> None:
         self.gate.begin(self._tick())
@@ -312,7 +320,10 @@ class PlantNode:
         if current is None:
             return
         k = self._tick()
-        tau, _ = self.gate.take(k)
+        if self.timing == LOCKSTEP or self._chosen is None:
+            tau, _ = self.gate.take(k)
+        else:
+            tau = self._chosen   # fixed when the tick began (realtime)
         double = isinstance(self.plant, DoubleSupportPlant)
         n_log = len(self.plant.log.times_s) if double else 0
         w = inputs_from_torques(tau, current.stance)
@@ -337,6 +348,8 @@ class PlantNode:
             self._publish_diagnostics(self.plant, n_log)
         if self.finished:
             self._publish_status('finished')
+        else:
+            self._choose()
 
     def _publish_status(self, state: str) -> None:
         gate = self.gate

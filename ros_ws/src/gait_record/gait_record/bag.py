@@ -339,6 +339,11 @@ class BagWriter:
         self.finish()
 
     @property
+    def metadata(self) -> dict[str, str]:
+        """The custom metadata set so far."""
+        return dict(self._writer.custom_data)
+
+    @property
     def topics(self) -> tuple[str, ...]:
         """Names of the topics added so far, in order."""
         return tuple(self._connections)

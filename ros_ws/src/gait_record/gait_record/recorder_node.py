@@ -4,9 +4,14 @@ ROS-free (``gait_contract.node_api``): the same class runs in the local runtime 
 rclpy. It subscribes to the serialized messages (CDR bytes, no decoding) of every topic in
 ``gait_contract.topics.ALL_TOPICS`` and writes each with its receive time (the ROS time of the
 run: sim time) as log time. It says it is ready on ``/gait/ready`` once the plant and the MPC
-publish (its subscriptions matched). When ``/gait/run_status`` says ``finished`` it waits
-``end_grace_s`` of wall time for the last messages, finishes the bag and asks its runtime to
-shut down (under ``ros2 launch`` its exit ends the launch).
+publish (its subscriptions matched). The bag's metadata describes the run from what the nodes
+announce (``run_metadata``: the playback's and the MPC's ready messages, the plant's run
+status), so a bag recorded under ``ros2 launch`` carries what ``gait-sim run`` writes
+(``mode``, ``phases``, ``timing``, ``mocap``, ``subject``, ``steps``, ``parameter_set``,
+``rate_hz``), plus ``wall_clock_start_utc``; a key already set is kept. When
+``/gait/run_status`` says ``finished`` it waits ``end_grace_s`` of wall time for the last
+messages, finishes the bag and asks its runtime to shut down (under ``ros2 launch`` its exit
+ends the launch).
 """
 
 from __future__ import annotations
@@ -14,11 +19,14 @@ from __future__ import annotations
 import json
 import math
 import os
+from collections.abc import Mapping
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, ClassVar
 
 from gait_contract.errors import BagWriteError, ConfigError
 from gait_contract.node_api import NodeContext
+from gait_contract.schedule import run_mode_label
 from gait_contract.timing import ready_record
 from gait_contract.topics import (
     ALL_TOPICS,
@@ -30,7 +38,31 @@ from gait_contract.topics import (
 )
 from gait_record.bag import DEFAULT_CHUNK_SIZE, BagWriter
 
-__all__ = ['RecorderNode', 'parse_metadata_json']
+__all__ = ['RecorderNode', 'parse_metadata_json', 'run_metadata']
+
+
+def run_metadata(node: str, values: Mapping[str, str]) -> dict[str, str]:
+    """Bag metadata from one node's announcement (``/gait/ready`` or ``/gait/run_status``).
+
+    The keys and value formats of ``gait_sim.pipeline`` (``gait-sim run``): ``mocap``,
+    ``steps``, ``parameter_set``, ``subject`` (JSON of ``mass_kg``, ``height_m``) from the
+    playback; ``mode`` (``gait_contract.schedule.run_mode_label``), ``phases``, ``timing``
+    from the MPC; ``rate_hz`` from the plant's run status.
+    """
+    out: dict[str, str] = {}
+    try:
+        if node == 'mocap_playback':
+            out.update({k: values[k] for k in ('mocap', 'steps', 'parameter_set')})
+            out['subject'] = json.dumps({'mass_kg': float(values['mass_kg']),
+                                         'height_m': float(values['height_m'])}, sort_keys=True)
+        elif node == 'mpc':
+            out['mode'] = run_mode_label(values['mode'], values['phases'])
+            out.update({k: values[k] for k in ('phases', 'timing')})
+        elif node == 'run':
+            out['rate_hz'] = values['rate_hz']
+    except (KeyError, ValueError):
+        return {}
+    return out
 
 
 def parse_metadata_json(text: str) -> dict[str, str]:
@@ -97,11 +129,24 @@ class RecorderNode:
             self._writer.add_topic(topic)
             ctx.create_raw_subscription(topic, self._callback(topic))
         ctx.create_subscription(RUN_STATUS, self._on_status)
+        ctx.create_subscription(READY, self._on_ready)
         self._pub_ready = ctx.create_publisher(READY)
         ctx.create_wall_timer(0.05, self._on_wall)
         ctx.log('info', f'recording {len(ALL_TOPICS)} topics to {self._writer.path}')
 
+    def _describe(self, items: Mapping[str, str]) -> None:
+        known = self._writer.metadata
+        for key, value in items.items():
+            if key not in known and not self._writer.finished:
+                self._writer.set_metadata(key, value)
+
+    def _on_ready(self, record: Any) -> None:
+        self._describe(run_metadata(str(record.name), dict(record.values)))
+
     def _on_status(self, record: Any) -> None:
+        self._describe(run_metadata('run', dict(record.values)))
+        if getattr(record, 'message', '') == 'running':
+            self._describe({'wall_clock_start_utc': datetime.now(UTC).isoformat()})
         if getattr(record, 'message', '') == 'finished' and not self.run_finished:
             self.run_finished = True
             if self.end_grace_s >= 0:

@@ -199,7 +199,12 @@ def run_node(node_cls: Any, argv: Sequence[str] | None = None) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(ros_node)
         while rclpy.ok() and not ctx.shutdown_requested:
-            executor.spin_once(timeout_sec=0.1)
+            try:
+                executor.spin_once(timeout_sec=0.1)
+            except Exception:   # (a signal shut the context down between check and wait)
+                if rclpy.ok():
+                    raise
+                break
     except (KeyboardInterrupt, ExternalShutdownException):
         pass
     except (GaitInputError, InvalidParameterTypeException) as err:

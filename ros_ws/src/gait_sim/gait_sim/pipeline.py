@@ -17,7 +17,14 @@ from pathlib import Path
 from typing import Any
 
 from gait_contract.errors import GaitInputError
-from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, SEED_PHASES, check_phases, end_tick
+from gait_contract.schedule import (
+    DOUBLE_SUPPORT,
+    PHASES,
+    SEED_PHASES,
+    check_phases,
+    end_tick,
+    run_mode_label,
+)
 from gait_contract.timing import LOCKSTEP, TIMING_KEY, TIMINGS, check_timing
 
 __all__ = ['RunOutcome', 'RunRequest', 'build_parameters', 'run_mode_label', 'run_pipeline']
@@ -224,16 +231,6 @@ def run_pipeline(
     analysis = write_analysis(load_run(bag_dir), out_dir)
     return RunOutcome(out_dir, bag_dir, analysis.metrics, tuple(analysis.figures),
                       analysis.report_path)
-
-
-def run_mode_label(mode: str, phases: str) -> str:
-    """The run's ``mode`` label in the bag metadata (so in ``metrics.json`` and ``report.md``).
-
-    The seed phases keep the plain mode (``predictive``/``tracking``, DESIGN section 11);
-    another phase mode is appended: ``predictive, double-support``. The bare phase mode is
-    also in the metadata key ``phases``.
-    """
-    return mode if phases == SEED_PHASES else f'{mode}, {phases}'
 
 
 def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
