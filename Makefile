@@ -9,11 +9,14 @@ STAMP := $(VENV)/.installed
 
 setup: $(STAMP)
 
+# pip's and setuptools' chatter goes to $(VENV)/install.log; a failing install prints it.
 $(STAMP): requirements.txt $(wildcard ros_ws/src/*/setup.py)
-	test -x $(BIN)/python || $(PY) -m venv $(VENV)
-	$(BIN)/python -m pip install -q --upgrade pip setuptools wheel
-	$(BIN)/python -m pip install -q -r requirements.txt $(addprefix -e ,$(PKGS))
-	touch $@
+	@test -x $(BIN)/python || $(PY) -m venv $(VENV)
+	@echo 'installing into $(VENV) (log: $(VENV)/install.log)'
+	@{ $(BIN)/python -m pip install -q --upgrade pip setuptools wheel \
+	   && $(BIN)/python -m pip install -q -r requirements.txt $(addprefix -e ,$(PKGS)); } \
+	   > $(VENV)/install.log 2>&1 || { cat $(VENV)/install.log; exit 1; }
+	@touch $@
 
 demo: setup
 	$(BIN)/gait-sim run --out runs/demo

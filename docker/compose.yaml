@@ -24,6 +24,7 @@ services:
       - mocap_file:=${MOCAP_FILE:-}
       - output_dir:=/runs/${RUN_NAME:-bag}
       - phases:=${PHASES:-seed}
+      - timing:=${TIMING:-lockstep}
     volumes:
       - ${MOCAP_DIR:-../../shared/data/mocap}:/data:ro
       - ./runs:/runs

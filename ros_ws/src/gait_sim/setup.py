@@ -22,5 +22,6 @@ setup(
     entry_points={'console_scripts': [
         'gait-sim = gait_sim.cli.main:main',
         'gait-mocap = gait_mocap.cli:main',
+        'gait-ros-check = gait_sim.ros_check:main',
     ]},
 )

@@ -591,9 +591,11 @@ class PhaseOcp:
     def _build_solver(self, warm: bool) -> ca.Function:
         s = self.settings
         common: dict[str, Any] = {'expand': True, 'print_time': False}
-        if s.jit:
-            common.update({'jit': True, 'compiler': 'shell',
-                           'jit_options': {'flags': ['-O1'], 'verbose': False}})
+        if s.jit:   # (the private build directory is removed as a whole: CasADi must not
+            # try to delete its files again when the solver is destroyed, which only warns)
+            common.update({'jit': True, 'compiler': 'shell', 'jit_cleanup': False,
+                           'jit_options': {'flags': ['-O1'], 'verbose': False,
+                                           'cleanup': False}})
         if s.solver == 'sqp_rti':
             opts = dict(common)
             opts.update({'qpsol': 'qrqp', 'max_iter': 1, 'print_header': False,

@@ -310,4 +310,9 @@ def summarise_metrics(metrics: Mapping[str, Any]) -> str:
     lines.append(f'steps: {len(steps)}; mode {metrics.get("mode") or "-"}; mocap '
                  f'{metrics.get("mocap") or "-"}; real-time factor '
                  f'{fmt(metrics.get("realtime_factor"))}')
+    timing = metrics.get('timing') or {}
+    if timing.get('timing'):
+        lines.append(f'timing: {timing["timing"]}; run {timing.get("state") or "-"}; '
+                     f'{timing.get("held_commands", "-")} commands held (missed deadlines), '
+                     f'{timing.get("late_commands", "-")} late')
     return '\n'.join(lines)

@@ -48,6 +48,14 @@ def _pub(value: float | None) -> str:
     return '-' if value is None else f'{value:g}'
 
 
+def _timing_text(timing: Mapping[str, Any]) -> str:
+    if not timing.get('timing'):
+        return '-'
+    return (f'{timing["timing"]} (run {timing.get("state") or "-"}, '
+            f'{timing.get("held_commands", "-")} commands held, '
+            f'{timing.get("late_commands", "-")} late)')
+
+
 def _settings_rows(run: RunData, metrics: Mapping[str, Any]) -> list[tuple[str, str]]:
     subject = metrics.get('subject') or {}
     mpc = metrics.get('mpc') or {}
@@ -57,6 +65,7 @@ def _settings_rows(run: RunData, metrics: Mapping[str, Any]) -> list[tuple[str, 
         ('bag', f'`{run.source}`' if run.source else '(in memory)'),
         ('mode', str(metrics.get('mode') or '-')),
         ('phases', str(metrics.get('phases') or '-')),
+        ('timing', _timing_text(metrics.get('timing') or {})),
         ('motion capture', f'`{metrics.get("mocap")}`' if metrics.get('mocap') else '-'),
         ('subject', f'{fmt(subject.get("mass_kg"), 1)} kg, {fmt(subject.get("height_m"), 3)} m'
          if subject else '-'),

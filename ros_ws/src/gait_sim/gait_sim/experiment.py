@@ -133,6 +133,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except GaitInputError as err:
         print(f'{ap.prog}: error: {err}', file=sys.stderr)
         return 2
+    except KeyboardInterrupt:
+        print(f'{ap.prog}: interrupted', file=sys.stderr)
+        return 130
     mean = [sum(col) / len(col) for col in zip(*(s.rms_deg for s in scores), strict=True)]
     legs = mean[1:]
     print(f'MEAN[{args.tag}] ' + ' '.join(f'{v:.2f}' for v in mean)
