@@ -13,6 +13,7 @@ import pytest
 
 from gait_contract.errors import GaitInputError
 from gait_contract.joints import SEGMENTS
+from gait_contract.layouts import CAPTURE_COLUMNS
 from gait_contract.layouts import STEP_PLAN as STEP_PLAN_LAYOUT
 from gait_contract.records import (
     JointStateRecord,
@@ -21,6 +22,7 @@ from gait_contract.records import (
     StepPlan,
 )
 from gait_contract.topics import (
+    CAPTURE_FRAMES,
     CAPTURED_BOUNDARIES,
     MOCAP_MARKERS,
     MOCAP_SEGMENT_ANGLES,
@@ -101,7 +103,12 @@ def test_default_gait_plays_plans_then_frames() -> None:
     node = PlaybackNode(ctx)
     assert {t.name for t in ctx.topics} == {MOCAP_SEGMENT_ANGLES.name, MOCAP_MARKERS.name,
                                             STEP_PLAN.name, CAPTURED_BOUNDARIES.name,
-                                            READY.name}
+                                            CAPTURE_FRAMES.name, READY.name}
+    (frames,) = (r for _, r in ctx.published[CAPTURE_FRAMES.name])   # tracking mode's
+    table = frames.as_table()
+    assert frames.dims[1][0] == ','.join(CAPTURE_COLUMNS) and table.shape[1] == 6
+    np.testing.assert_allclose(table[:, 0],
+                               np.asarray(node.kinematics.times_s) - node.schedule.t0_s)
     (ready,) = (r for _, r in ctx.published[READY.name])
     assert ready.name == 'mocap_playback' and dict(ready.values)['steps'] == '3'
     captured = [StepPlan.from_array(r.data) for _, r in ctx.published[CAPTURED_BOUNDARIES.name]]

@@ -211,9 +211,11 @@ def test_the_recorders_shutdown_request_ends_a_run_after_the_last_step(tmp_path:
 
 
 @pytest.mark.skipif(not SHARED.is_dir(), reason='../shared/data/mocap/cmu is not there')
+@pytest.mark.parametrize('phases, mode', [('double-support', 'predictive'),
+                                          ('seed', 'tracking')])
 def test_no_node_but_the_playback_opens_the_capture_file(tmp_path: Path,
-                                                         monkeypatch: pytest.MonkeyPatch
-                                                         ) -> None:
+                                                         monkeypatch: pytest.MonkeyPatch,
+                                                         phases: str, mode: str) -> None:
     trial = (SHARED / '07_01.bvh').resolve()
     readers: list[list[str]] = []
     real_read = pathlib.Path.read_bytes
@@ -224,8 +226,9 @@ def test_no_node_but_the_playback_opens_the_capture_file(tmp_path: Path,
         return real_read(self)
 
     monkeypatch.setattr(pathlib.Path, 'read_bytes', spy)
-    out = _run(tmp_path, 'lockstep', mocap=trial, steps=1, phases='double-support')
+    out = _run(tmp_path, 'lockstep', mocap=trial, steps=1, phases=phases, mode=mode)
     assert out.metrics['timing']['state'] == 'finished'
+    assert out.metrics['mode'].startswith(mode)
     nodes = [s for s in readers if 'runtime.py' in s]   # reads from inside a node
     assert nodes and all('playback_node.py' in s for s in nodes)
     for stack in readers:

@@ -108,10 +108,6 @@ mpc:
         clearance_m: 0.115
         toe_off_lead_s: 0.06
     mode: predictive
-    mocap_file: ''
-    steps: 2
-    first_step: 0
-    unit: ''
     phases: seed
     double_support:
       reference: fd

@@ -52,7 +52,7 @@ MODEL_NODES = ('mocap_playback', 'reference', 'mpc', 'plant')
 
 ARGUMENTS = {
     # launch argument: (default, parameter name, nodes that declare it, description)
-    'mocap_file': ('', 'mocap_file', ('mocap_playback', 'mpc'),
+    'mocap_file': ('', 'mocap_file', ('mocap_playback',),
                    'motion capture file (BVH or C3D); empty: the YAML\'s (default gait)'),
     'output_dir': ('', 'output_dir', ('recorder',),
                    "the recorder's rosbag2 directory (must not exist); empty: the YAML's"),

@@ -11,6 +11,7 @@ from typing import NamedTuple
 from gait_contract.joints import COORDINATES, SEGMENTS, TORQUES
 
 __all__ = [
+    'CAPTURE_COLUMNS',
     'ArrayLayout',
     'MPC_DIAGNOSTICS',
     'PREDICTION_COLUMNS',
@@ -60,6 +61,11 @@ code, cost, knots left in the shrinking horizon, step index, then running counts
 
 PREDICTION_COLUMNS: tuple[str, ...] = ('t',) + SEGMENTS
 """Columns of ``/mpc/prediction`` (2-D: rows = horizon knots): time (s), then the predicted
+segment angles (rad) in anatomical order."""
+
+
+CAPTURE_COLUMNS: tuple[str, ...] = ('t',) + SEGMENTS
+"""Columns of ``/mocap/capture_frames`` (2-D: rows = frames): run time (s), then the captured
 segment angles (rad) in anatomical order."""
 
 

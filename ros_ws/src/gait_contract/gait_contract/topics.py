@@ -12,6 +12,7 @@ from typing import NamedTuple
 __all__ = [
     'ALL_TOPICS',
     'CAPTURED_BOUNDARIES',
+    'CAPTURE_FRAMES',
     'CLOCK',
     'CLOCK_TYPE',
     'CONTROL_TOPICS',
@@ -110,6 +111,10 @@ CAPTURED_BOUNDARIES = Topic(
     '/gait/captured_boundaries', FLOAT64_MULTI_ARRAY, LATCHED, 'mocap_playback',
     'Per step, the capture\'s own heel-strike states with finite-difference rates (layout '
     'STEP_PLAN, boundary values only), transient-local.')
+CAPTURE_FRAMES = Topic(
+    '/mocap/capture_frames', FLOAT64_MULTI_ARRAY, LATCHED_LAST, 'mocap_playback',
+    'TRACKING MODE ONLY: every captured frame of the run at once, 2-D (rows = frames, columns '
+    'gait_contract.layouts.CAPTURE_COLUMNS), transient-local; a predictive MPC never reads it.')
 RUN_STATUS = Topic(
     '/gait/run_status', DIAGNOSTIC_ARRAY, LATCHED_LAST, 'plant',
     'The run: waiting, running or finished, timing mode, ticks, held and late commands.')
@@ -138,9 +143,10 @@ ALL_TOPICS: tuple[Topic, ...] = (
 """The topics of the run, recorded in every bag (``/clock`` and ``/gait/ready`` are not)."""
 
 CONTROL_TOPICS: tuple[Topic, ...] = (CLOCK, READY)
-"""The start and clock protocol of ``gait_contract.timing``."""
+"""The start and clock protocol of ``gait_contract.timing`` (not recorded); so is
+``CAPTURE_FRAMES``, a copy of what ``/mocap/segment_angles`` records frame by frame."""
 
-_BY_NAME = {t.name: t for t in ALL_TOPICS + CONTROL_TOPICS}
+_BY_NAME = {t.name: t for t in ALL_TOPICS + CONTROL_TOPICS + (CAPTURE_FRAMES,)}
 
 
 def topic_by_name(name: str) -> Topic:

@@ -8,7 +8,8 @@ whose run-clock stamp has been reached, ``/mocap/segment_angles`` (position rad,
 rad/s, names ``SEGMENTS``) and, if ``publish_markers``, a ``/mocap/markers`` stick figure.
 It also publishes, latched, ``/gait/captured_boundaries``: per step the capture's own
 heel-strike states with their finite-difference rates (``captured_boundary_plans``; boundary
-values only), which the double-support MPC's reference needs, so that no other node opens the
+values only), which the double-support MPC's reference needs, ``/mocap/capture_frames``
+(every frame at once, for the MPC's tracking mode only), so that no other node opens the
 capture file, and ``/gait/ready`` once all is sent, with the number of steps (``steps``) and
 the run's description for the recorder's bag metadata (``mocap`` file name, ``mass_kg``,
 ``height_m``, ``parameter_set``).
@@ -33,12 +34,16 @@ from __future__ import annotations
 from pathlib import Path
 from typing import Any, ClassVar
 
+import numpy as np
+
 from gait_contract.errors import ConfigError, GaitInputError
+from gait_contract.layouts import CAPTURE_COLUMNS
 from gait_contract.node_api import NodeContext
-from gait_contract.records import StepPlan
+from gait_contract.records import MultiArrayRecord, StepPlan
 from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
 from gait_contract.timing import ready_record
 from gait_contract.topics import (
+    CAPTURE_FRAMES,
     CAPTURED_BOUNDARIES,
     MOCAP_MARKERS,
     MOCAP_SEGMENT_ANGLES,
@@ -123,6 +128,10 @@ class PlaybackNode:
         boundary_pub = ctx.create_publisher(CAPTURED_BOUNDARIES)
         for plan in self.captured_boundaries:
             boundary_pub.publish(plan.to_record())
+        frames = np.column_stack([np.asarray(self.kinematics.times_s) - self.schedule.t0_s,
+                                  np.asarray(self.kinematics.angles)])
+        ctx.create_publisher(CAPTURE_FRAMES).publish(
+            MultiArrayRecord.table('frame', CAPTURE_COLUMNS, frames))
         self._next = 0
         self._closed = False
         ctx.log('info', f'mocap playback: {self.kinematics.source}, {len(self.plans)} steps, '

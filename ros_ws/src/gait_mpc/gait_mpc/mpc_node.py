@@ -27,7 +27,8 @@ second state with the same stamp gets the last command again without a new solve
 last step's end nothing is published. It reports ``/gait/ready`` once it holds every plan
 the playback announced (and the captured boundaries its reference needs), has presolved them
 and its command is matched with a subscriber. ``mode='tracking'`` additionally tracks the capture
-frames of ``mocap_file`` (clearly not predictive); ``mode='predictive'`` (default) uses only
+frames (clearly not predictive), received from the playback on ``/mocap/capture_frames``, to
+which only a tracking MPC subscribes; ``mode='predictive'`` (default) uses only
 the plans' boundary values, durations and the subject's anthropometrics.
 
 ``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) solves with
@@ -61,7 +62,13 @@ from gait_contract.joints import (
     segments_from_coordinates,
     torques_from_inputs,
 )
-from gait_contract.layouts import MPC_DIAGNOSTICS, PREDICTION_COLUMNS, TORQUE_COMMAND, SolveStatus
+from gait_contract.layouts import (
+    CAPTURE_COLUMNS,
+    MPC_DIAGNOSTICS,
+    PREDICTION_COLUMNS,
+    TORQUE_COMMAND,
+    SolveStatus,
+)
 from gait_contract.node_api import NodeContext
 from gait_contract.records import DiagnosticRecord, MultiArrayRecord, StepPlan
 from gait_contract.schedule import (
@@ -82,6 +89,7 @@ from gait_contract.timing import (
     ready_record,
 )
 from gait_contract.topics import (
+    CAPTURE_FRAMES,
     CAPTURED_BOUNDARIES,
     DIAGNOSTICS,
     MPC_PREDICTION,
@@ -98,11 +106,11 @@ from gait_mpc.double_support import (
     boundary_reference,
     phase_target,
 )
-from gait_mpc.endpoint_mpc import EndpointMpc, ReferenceFn, SolveResult
+from gait_mpc.endpoint_mpc import EndpointMpc, SolveResult
 from gait_mpc.settings import MpcSettings
 from gait_mpc.targets import nominal_start_state, terminal_target
 
-__all__ = ['DS_REFERENCES', 'DelayCompensation', 'MpcNode', 'mocap_reference']
+__all__ = ['DS_REFERENCES', 'DelayCompensation', 'MpcNode']
 
 DS_REFERENCES: tuple[str, ...] = ('fd', 'landing', 'none')
 """Values of ``double_support.reference`` (the double-support MPC's boundary reference)."""
@@ -111,31 +119,6 @@ _LEVEL = {SolveStatus.SUCCESS: 0, SolveStatus.ACCEPTABLE: 1, SolveStatus.LATE: 1
           SolveStatus.FAILED: 2}
 _STATUS_TEXT = {SolveStatus.SUCCESS: 'solved', SolveStatus.ACCEPTABLE: 'acceptable',
                 SolveStatus.LATE: 'solved late', SolveStatus.FAILED: 'failed, plan held'}
-
-
-def mocap_reference(mocap_file: str, *, steps: int, first_step: int, thigh_length_m: float,
-                    shin_length_m: float, unit: str = '') -> ReferenceFn:
-    """TRACKING MODE ONLY: the captured segment angles of ``mocap_file`` as a reference.
-
-    Times are on the run clock of ``gait_mocap.playback.load_schedule`` (step ``first_step``
-    starts at 0); the angles are linearly interpolated and put in the model coordinates of
-    the plan's stance leg.
-    """
-    from gait_mocap.playback import load_schedule
-
-    kin, _, schedule = load_schedule(mocap_file, steps=steps or None, first_step=first_step,
-                                     thigh_length_m=thigh_length_m,
-                                     shin_length_m=shin_length_m, unit=unit or None)
-    t_file = np.asarray(kin.times_s) - schedule.t0_s
-    angles = np.asarray(kin.angles)
-
-    def ref(times_s: np.ndarray, plan: StepPlan) -> np.ndarray:
-        t = np.asarray(times_s, dtype=float)
-        theta = np.stack([np.interp(t, t_file, angles[:, j]) for j in range(len(SEGMENTS))],
-                         axis=-1)
-        return coordinates_from_segments(theta, plan.stance)
-
-    return ref
 
 
 class DelayCompensation:
@@ -196,7 +179,7 @@ class MpcNode:
     NAME: ClassVar[str] = 'mpc'
     PARAMETERS: ClassVar[Mapping[str, Any]] = {
         **ModelConfig.PARAMETERS, **MpcSettings.PARAMETERS,
-        'mocap_file': '', 'steps': 2, 'first_step': 0, 'unit': '', 'phases': PHASES[0],
+        'phases': PHASES[0],
         'double_support.reference': DS_REFERENCES[0], **DoubleSupportSettings.PARAMETERS,
         TIMING_KEY: TIMINGS[0],
     }
@@ -227,11 +210,7 @@ class MpcNode:
         else:
             reference = None
             if self.settings.mode == 'tracking':
-                params = config.parameters()
-                reference = mocap_reference(
-                    str(ctx.parameter('mocap_file')), steps=int(ctx.parameter('steps')),
-                    first_step=int(ctx.parameter('first_step')), thigh_length_m=params.La,
-                    shin_length_m=params.Lb, unit=str(ctx.parameter('unit')))
+                reference = self._capture_reference
                 ctx.log('info', 'mode=tracking: the MPC tracks the captured frames on every '
                                 'coordinate (not predictive)')
             self.mpc = EndpointMpc(model, self.settings, reference=reference)
@@ -239,6 +218,7 @@ class MpcNode:
         self.delay = (DelayCompensation(model, self.rate_hz, self.mpc)
                       if self.timing == REALTIME else None)
         self._captured: dict[int, StepPlan] = {}
+        self._capture: tuple[np.ndarray, np.ndarray] | None = None   # tracking: (t, angles)
         self._steps_expected: int | None = None
         self._sent: tuple[int, np.ndarray] | None = None   # (tick, torques) last sent
         self._history: deque[tuple[int, int, np.ndarray]] = deque(maxlen=8)
@@ -261,6 +241,8 @@ class MpcNode:
         self._pub_ready = ctx.create_publisher(READY)
         ctx.create_subscription(STEP_PLAN, self._on_plan)
         ctx.create_subscription(CAPTURED_BOUNDARIES, self._on_captured)
+        if self.settings.mode == 'tracking':   # (a predictive MPC never sees the frames)
+            ctx.create_subscription(CAPTURE_FRAMES, self._on_capture_frames)
         ctx.create_subscription(READY, self._on_ready)
         ctx.create_subscription(PLANT_SEGMENT_ANGLES, self._on_state)
         ctx.create_wall_timer(0.05, self._check_ready)
@@ -293,12 +275,39 @@ class MpcNode:
                 stance_delay=ds.stance_delay)
         self._check_ready()
 
+    def _on_capture_frames(self, record: Any) -> None:
+        try:
+            table = np.asarray(record.as_table(), dtype=float).reshape(-1, len(CAPTURE_COLUMNS))
+        except (AttributeError, TypeError, ValueError) as err:
+            self._warn_once('frames', f'ignoring malformed capture frames: {err}')
+            return
+        if table.shape[0] < 2 or not np.all(np.isfinite(table)):
+            self._warn_once('frames', 'ignoring capture frames that are too few or not finite')
+            return
+        self._capture = (table[:, 0], table[:, 1:])
+        self._check_ready()
+
+    def _capture_reference(self, times_s: np.ndarray, plan: StepPlan) -> np.ndarray:
+        """TRACKING MODE ONLY: the captured segment angles at ``times_s`` (run clock).
+
+        Linearly interpolated, in the model coordinates of ``plan``'s stance leg.
+        """
+        if self._capture is None:
+            raise RuntimeError('tracking mode: no capture frames received yet')
+        t_file, angles = self._capture
+        t = np.asarray(times_s, dtype=float)
+        theta = np.stack([np.interp(t, t_file, angles[:, j]) for j in range(len(SEGMENTS))],
+                         axis=-1)
+        return coordinates_from_segments(theta, plan.stance)
+
     def _check_ready(self) -> None:
         """Publish ``/gait/ready`` once every plan is here, presolved and matched."""
         n = self._steps_expected
         if self.ready or n is None or len(self._plans) < n:
             return
         if self._needs_captured and len(self._captured) < n:
+            return
+        if self.settings.mode == 'tracking' and self._capture is None:
             return
         ctx = self._ctx
         if (ctx.subscription_count(MPC_TORQUE_COMMAND) < 1
