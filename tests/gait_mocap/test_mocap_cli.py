@@ -35,6 +35,7 @@ def test_inspect_json(cmu_trials: list[Path], capsys) -> None:
     assert len(rep['events']['right']['heel_strikes_s']) >= 2
     assert all(0.35 <= s['duration_s'] <= 0.9 for s in rep['steps'])
     assert set(rep['angles_deg']) == set(SEGMENTS)
+    assert rep['warnings'] == []   # a walk (issue 15: a capture that is none is flagged)
 
 
 def test_angles_csv(cmu_trials: list[Path], tmp_path: Path) -> None:

@@ -181,9 +181,10 @@ def test_metrics_json_has_the_design_schema_and_is_deterministic(tmp_path):
     assert metrics_json(m1) == metrics_json(m2)
     # DESIGN section 11's keys, plus 'phases' (--phases; None when the bag does not say)
     # and 'timing' (DESIGN 6a: the plant's run status; None values without one)
+    # and the walk's status (issue 15)
     assert set(m1) == {'mode', 'phases', 'mocap', 'subject', 'steps', 'rms_deg',
                        'rms_deg_seed_style', 'joint_rms_deg', 'mpc', 'realtime_factor',
-                       'timing'}
+                       'timing', 'status', 'failure_share', 'fell'}
     assert m1['timing'] == {'timing': None, 'state': None, 'ticks': None,
                             'held_commands': None, 'late_commands': None}
     assert set(m1['rms_deg']) == set(SEGMENTS) == set(m1['rms_deg_seed_style'])

@@ -41,6 +41,10 @@ from gait_sim.runtime import LocalRuntime
 SHARED = Path(__file__).resolve().parents[2].parent / 'shared' / 'data' / 'mocap' / 'cmu'
 
 
+NO_FALL = {'plant.fall.max_segment_angle_rad': 1e9, 'plant.fall.min_hip_height_fraction': -1e9}
+"""The scripted torques are no walk: only the timing is under test here."""
+
+
 class Scripted:
     """A controller stand-in: ``SCRIPT(k)`` gives the stamps (ticks) to answer state ``k`` with."""
 
@@ -70,7 +74,7 @@ def _graph(script: Callable[[int], list[int]], **plant: Any
     cls = type('S', (Scripted,), {'SCRIPT': staticmethod(script)})
     rt = LocalRuntime(parameters={
         'mocap_playback': {'steps': 1, 'publish_markers': False},
-        'plant': {AWAIT_KEY: 'mocap_playback,scripted', **plant}})
+        'plant': {AWAIT_KEY: 'mocap_playback,scripted', **NO_FALL, **plant}})
     playback = rt.add_node(PlaybackNode)
     ctrl = rt.add_node(cls)
     node = rt.add_node(PlantNode)
@@ -178,6 +182,21 @@ def test_realtime_in_process_is_one_period_of_compensated_delay(tmp_path: Path) 
     a, b = load_run(lock.bag_dir).plant, run.plant
     assert len(a.times_s) == len(b.times_s)
     assert np.degrees(np.abs(a.angles - b.angles)).max() < 0.05
+
+
+def test_a_walk_that_leaves_the_region_of_walking_ends_as_fallen(tmp_path: Path) -> None:
+    rt, plant, ctrl, k_end = _graph(lambda k: [k], **{
+        'plant.fall.min_hip_height_fraction': 0.5, 'plant.fall.max_segment_angle_rad': 2.0})
+    status: list[tuple[str, dict[str, str]]] = []
+    rt.observe(lambda topic, msg, ns: status.append(
+        (msg.status[0].message, {kv.key: kv.value for kv in msg.status[0].values}))
+        if topic.name == RUN_STATUS.name else None)
+    with rt:
+        rt.run(k_end / 100.0)    # 6 N·m and more in every joint, rising: no walk
+    assert plant.fell is not None and plant.finished
+    assert status[-1][0] == 'fell' and status[-1][1]['fell'] == plant.fell
+    k_fell = int(status[-1][1]['ticks'])
+    assert 0 < k_fell < k_end and ctrl.states == list(range(k_fell + 1))   # then nothing
 
 
 def test_the_recorders_shutdown_request_ends_a_run_after_the_last_step(tmp_path: Path) -> None:

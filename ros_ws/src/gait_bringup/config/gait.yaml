@@ -130,6 +130,9 @@ plant:
       impact: relabel
       integrator: rk4
       ground_tolerance_m: 0.005
+      fall:
+        max_segment_angle_rad: 2.0
+        min_hip_height_fraction: 0.5
     phases: seed
     mpc:
       double_support:

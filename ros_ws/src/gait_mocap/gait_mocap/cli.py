@@ -64,7 +64,7 @@ def inspect_report(path: Path, *, unit: str | None = None, thigh_length_m: float
         GaitInputError: bad file or no detectable steps.
     """
     from gait_mocap.events import swing_knee_flexion_peaks
-    from gait_mocap.playback import load_kinematics
+    from gait_mocap.playback import load_kinematics, walking_warnings
     from gait_mocap.steps import plan_steps
 
     kin, events = load_kinematics(path, unit=unit)
@@ -109,6 +109,7 @@ def inspect_report(path: Path, *, unit: str | None = None, thigh_length_m: float
         'swing_knee_flexion_peak_deg': {side: [round(float(np.degrees(v)), 2) for v in peaks[side]]
                                         for side in ('right', 'left')},
         'notes': list(kin.notes) + list(schedule.notes),
+        'warnings': walking_warnings(kin.angles, SEGMENTS),
     }
 
 
@@ -151,6 +152,8 @@ def _print_text(rep: dict[str, Any]) -> None:
     for note in rep['notes']:
         if note not in why:
             print(f'note      {note}', file=out)
+    for warning in rep.get('warnings', []):
+        print(f'warning   {warning}', file=out)
 
 
 def _angles(path: Path, out: Path, unit: str | None) -> None:

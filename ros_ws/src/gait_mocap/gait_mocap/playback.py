@@ -13,6 +13,7 @@ rate, angles, rates and points are linearly interpolated at ``k / rate_hz``.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -28,8 +29,28 @@ from gait_mocap.markers import stick_figure
 from gait_mocap.segments import SagittalKinematics, sagittal_kinematics
 from gait_mocap.steps import StepSchedule, plan_steps
 
-__all__ = ['Playback', 'double_support_plans', 'load_kinematics', 'load_schedule',
-           'subject_parameters']
+__all__ = ['WALKING_RANGES_RAD', 'Playback', 'double_support_plans', 'load_kinematics',
+           'load_schedule', 'subject_parameters', 'walking_warnings']
+
+WALKING_RANGES_RAD: dict[str, tuple[float, float]] = {
+    'trunk': (0.0, 0.5), 'thigh': (0.3, 1.6), 'shin': (0.3, 2.1)}
+"""Peak-to-peak range (rad) of each segment angle that walking stays within: the ten shared
+CMU walks (0.45-0.78 s steps) span trunk 3-8 deg, thighs 50-64 deg, shins 55-77 deg; these
+bounds are several times wider. A capture outside them is probably not a walk."""
+
+
+def walking_warnings(angles: Any, names: Sequence[str]) -> list[str]:
+    """One line per segment whose peak-to-peak range (``angles`` (n, k) rad) is not walking's."""
+    a = np.asarray(angles, dtype=float)
+    out = []
+    for j, name in enumerate(names):
+        lo, hi = WALKING_RANGES_RAD[name.split('_')[-1]]
+        col = a[:, j][np.isfinite(a[:, j])]
+        p2p = float(np.ptp(col)) if col.size else 0.0
+        if not lo <= p2p <= hi:
+            out.append(f'{name} spans {np.degrees(p2p):.0f} deg, walking '
+                       f'{np.degrees(lo):.0f}-{np.degrees(hi):.0f} deg: is this a walk?')
+    return out
 
 _TIME_EPS_S = 1e-9
 

@@ -37,6 +37,7 @@ from typing import Any, ClassVar
 import numpy as np
 
 from gait_contract.errors import ConfigError, GaitInputError
+from gait_contract.joints import SEGMENTS
 from gait_contract.layouts import CAPTURE_COLUMNS
 from gait_contract.node_api import NodeContext
 from gait_contract.records import MultiArrayRecord, StepPlan
@@ -50,7 +51,12 @@ from gait_contract.topics import (
     READY,
     STEP_PLAN,
 )
-from gait_mocap.playback import Playback, double_support_plans, load_schedule
+from gait_mocap.playback import (
+    Playback,
+    double_support_plans,
+    load_schedule,
+    walking_warnings,
+)
 from gait_mocap.steps import captured_boundary_plans
 from gait_model.config import ModelConfig
 from gait_model.double_support import FOOT_PARAMETERS, foot_geometry
@@ -107,6 +113,8 @@ class PlaybackNode:
             shin_length_m=float(params.Lb),
             unit=str(ctx.parameter('unit')) or None,
         )
+        for warning in walking_warnings(self.kinematics.angles, SEGMENTS):
+            ctx.log('warn', f'{self.kinematics.source}: {warning}')
         self.playback = Playback(self.kinematics, self.schedule, float(ctx.parameter('rate_hz')))
         self.plans: tuple[StepPlan, ...] = self.schedule.plans
         if self.phases == DOUBLE_SUPPORT:

@@ -15,7 +15,10 @@ N·m, anatomical order) and ``/plant/markers`` (stick figure, world REP-103: mod
 x, model y -> world z, right leg at y = -0.1 m, left at +0.1 m). At a step boundary (ticks
 from ``gait_contract.schedule``, the rule the MPC uses too) the stance leg swaps. After the
 last step's end state ``/gait/run_status`` says ``finished`` (with the ticks, held and late
-commands) and the node publishes nothing more. ``timing='lockstep'`` (default): the next tick
+commands) and the node publishes nothing more; a state outside the region of walking
+(``gait_plant.fall``: non-finite, a segment past ``plant.fall.max_segment_angle_rad``, the hip
+below ``plant.fall.min_hip_height_fraction`` leg lengths) ends the walk there as ``fell``
+(with the reason). ``timing='lockstep'`` (default): the next tick
 is integrated as soon as the command stamped with the current tick arrives, or after
 ``clock.deadline_s`` of wall time without it (the last command held, a missed deadline
 counted); ``'realtime'``: a wall-clock timer at ``plant.rate_hz`` ends each tick: it
@@ -94,6 +97,7 @@ from gait_model.double_support import (
     foot_geometry,
 )
 from gait_plant.double_support import DoubleSupportPlant
+from gait_plant.fall import FallLimits, fall_reason
 from gait_plant.plant import Plant, PlantSettings
 
 __all__ = ['DEFAULT_DEADLINE_S', 'DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M',
@@ -172,6 +176,7 @@ class PlantNode:
                                                **PlantSettings.PARAMETERS,
                                                'phases': PHASES[0], **FOOT_PARAMETERS,
                                                TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S,
+                                               **FallLimits.PARAMETERS,
                                                TIMING_KEY: TIMINGS[0],
                                                DEADLINE_KEY: DEFAULT_DEADLINE_S,
                                                AWAIT_KEY: DEFAULT_AWAIT}
@@ -187,6 +192,10 @@ class PlantNode:
         self.settings = PlantSettings.from_parameters(ctx.parameter)
         self.rate_hz = self.settings.rate_hz
         model = ModelConfig.from_parameters(ctx.parameter).build()
+        self.fall_limits = FallLimits.from_parameters(ctx.parameter)
+        self._leg_m = float(model.params.La + model.params.Lb)
+        self.fell: str | None = None
+        """Why the walk left the region of walking (``gait_plant.fall``), or ``None``."""
         self.plant: Plant | DoubleSupportPlant
         self._pub_diag = None
         if self.phases == DOUBLE_SUPPORT:
@@ -340,16 +349,35 @@ class PlantNode:
             else:
                 self.plant.change_stance(nxt.stance)
             self._current = nxt
+        if not self.finished:
+            self._check_fall()
         self._pub_clock.publish(ClockRecord(self.plant.t_s))
         if not self.finished:
             self._begin_tick()
         self._publish()
         if isinstance(self.plant, DoubleSupportPlant):
             self._publish_diagnostics(self.plant, n_log)
-        if self.finished:
+        if self.fell is not None:
+            self._publish_status('fell')
+        elif self.finished:
             self._publish_status('finished')
         else:
             self._choose()
+
+    def _check_fall(self) -> None:
+        """End the walk as fallen once the state leaves the region of walking."""
+        x = self.plant.x
+        if np.all(np.isfinite(x)):
+            angles = self.plant.segment_state()[0]
+            hip = float(self.plant.joint_points()['hip'][1] - self.plant.stance_ankle[1])
+        else:
+            angles, hip = np.full(5, np.nan), math.nan
+        reason = fall_reason(x, angles, hip, self._leg_m, self.fall_limits)
+        if reason is not None:
+            self.fell = reason
+            self.finished = True
+            self._ctx.log('warn', f'the walk fell at t = {self.plant.t_s:.3f} s: {reason}; '
+                                  'ending it')
 
     def _publish_status(self, state: str) -> None:
         gate = self.gate
@@ -360,7 +388,8 @@ class PlantNode:
                 ('rate_hz', repr(float(self.rate_hz))),
                 ('ticks', str(self.published - 1 if self.started else 0)),
                 ('held_commands', str(gate.held)), ('late_commands', str(gate.late)),
-                ('deadline_s', repr(self.deadline_s)))))
+                ('deadline_s', repr(self.deadline_s)),
+                *((('fell', self.fell),) if self.fell is not None else ()))))
 
     def _publish(self) -> None:
         angles, rates, efforts = self.plant.segment_state()

@@ -30,6 +30,8 @@ All angles inside are rad; every number written is in degrees (``*_deg``) or ms.
 * ``mpc``: counts are the final running counters of ``/mpc/diagnostics`` (they count every
   solve even if a row was lost); solve-time percentiles (linear interpolation) over the
   recorded rows; ``rate_hz`` from the bag metadata (else the median solve rate).
+* ``status`` (``STATUSES``: ``ok``, ``degraded``, ``fell``, ``failed``), ``failure_share``
+  (failed solves / solves) and ``fell`` (why the walk fell, else null): ``walk_status``.
 * ``timing``: the timing contract (``lockstep`` / ``realtime``, ``gait_contract.timing``) and
   the plant's counts from its last ``/gait/run_status``: ``state`` (``finished`` for a
   complete run), ``ticks`` integrated, ``held_commands`` (ticks integrated without their own
@@ -225,7 +227,52 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         'mpc': _mpc(run),
         'timing': _timing(run),
         'realtime_factor': _num(run.realtime_factor),
+        **walk_status(run),
     }
+
+
+STATUSES: tuple[str, ...] = ('ok', 'degraded', 'fell', 'failed')
+"""``metrics.json`` ``status``: ``ok`` (every solve succeeded, no command held), ``degraded``
+(some failed solves or held commands), ``fell`` (the plant left the region of walking,
+``gait_plant.fall``), ``failed`` (the MPC failed on most control steps, or the run stopped
+before its end)."""
+
+FAILED_SHARE = 0.5
+"""Above this share of failed solves a run is ``failed``."""
+
+
+def walk_status(run: RunData) -> dict[str, Any]:
+    """``{'status': .., 'failure_share': .., 'fell': reason or None}`` of a run."""
+    mpc = _mpc(run)
+    solves, failures = int(mpc['solves'] or 0), int(mpc['failures'] or 0)
+    share = failures / solves if solves else 0.0
+    status = run.run_status
+    state = status.get('state')
+    held = int(status.get('held_commands', 0) or 0)
+    if state == 'fell':
+        verdict = 'fell'
+    elif share > FAILED_SHARE or (state is not None and state != 'finished'):
+        verdict = 'failed'
+    elif failures or held:
+        verdict = 'degraded'
+    else:
+        verdict = 'ok'
+    return {'status': verdict, 'failure_share': share, 'fell': status.get('fell')}
+
+
+def status_warning(metrics: Mapping[str, Any]) -> str | None:
+    """One warning line for a run that is not ``ok`` (``None`` if it is)."""
+    verdict = metrics.get('status')
+    if verdict in (None, 'ok'):
+        return None
+    mpc = metrics.get('mpc') or {}
+    timing = metrics.get('timing') or {}
+    share = 100.0 * float(metrics.get('failure_share') or 0.0)
+    what = {'degraded': 'the walk finished, degraded',
+            'fell': f'the walk FELL ({metrics.get("fell")})',
+            'failed': 'the run FAILED'}.get(str(verdict), str(verdict))
+    return (f'warning: {what}: {mpc.get("failures", 0)} of {mpc.get("solves", 0)} solves '
+            f'failed ({share:.0f} %), {timing.get("held_commands", 0)} commands held')
 
 
 def _timing(run: RunData) -> dict[str, Any]:

@@ -9,9 +9,9 @@ announce (``run_metadata``: the playback's and the MPC's ready messages, the pla
 status), so a bag recorded under ``ros2 launch`` carries what ``gait-sim run`` writes
 (``mode``, ``phases``, ``timing``, ``mocap``, ``subject``, ``steps``, ``parameter_set``,
 ``rate_hz``), plus ``wall_clock_start_utc``; a key already set is kept. When
-``/gait/run_status`` says ``finished`` it waits ``end_grace_s`` of wall time for the last
-messages, finishes the bag and asks its runtime to shut down (under ``ros2 launch`` its exit
-ends the launch).
+``/gait/run_status`` says ``finished`` (or ``fell``) it waits ``end_grace_s`` of wall time for
+the last messages, finishes the bag and asks its runtime to shut down (under ``ros2 launch``
+its exit ends the launch).
 """
 
 from __future__ import annotations
@@ -147,7 +147,7 @@ class RecorderNode:
         self._describe(run_metadata('run', dict(record.values)))
         if getattr(record, 'message', '') == 'running':
             self._describe({'wall_clock_start_utc': datetime.now(UTC).isoformat()})
-        if getattr(record, 'message', '') == 'finished' and not self.run_finished:
+        if getattr(record, 'message', '') in ('finished', 'fell') and not self.run_finished:
             self.run_finished = True
             if self.end_grace_s >= 0:
                 self._end_at = self._ctx.wall_s() + self.end_grace_s

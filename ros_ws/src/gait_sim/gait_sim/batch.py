@@ -704,7 +704,11 @@ class BatchResult:
     records: tuple[RunRecord, ...]
     """One per task, same order."""
     rows: tuple[dict[str, Any], ...]
-    """The results table: ``run, trial, <grid keys>, METRIC_COLUMNS, status, error``."""
+    """The results table: ``run, trial, <grid keys>, METRIC_COLUMNS, status, walk, error``.
+
+    ``status`` is the run's (``ok``/``failed``: it raised), ``walk`` the walk's
+    (``metrics.json`` ``status``: ``ok``, ``degraded``, ``fell``, ``failed``).
+    """
     summaries: tuple[SettingSummary, ...]
     best: SettingSummary | None
     metric: str
@@ -730,9 +734,10 @@ def _rows(tasks: Sequence[RunTask], records: Sequence[RunRecord], keys: Sequence
         values = metric_row(metrics) if isinstance(metrics, dict) else dict.fromkeys(
             METRIC_COLUMNS)
         setting = task.setting.as_dict()
+        walk = metrics.get('status') if isinstance(metrics, dict) else None
         rows.append({'run': task.run_id, 'trial': task.trial.name,
                      **{k: setting.get(k) for k in keys}, **values,
-                     'status': rec.status, 'error': rec.error})
+                     'status': rec.status, 'walk': walk, 'error': rec.error})
     return rows
 
 
@@ -766,7 +771,8 @@ def _setting_text(setting: Setting) -> str:
 
 
 def _write_tables(out_dir: Path, rows: Sequence[Mapping[str, Any]]) -> tuple[Path, Path]:
-    header = list(rows[0]) if rows else ['run', 'trial', *METRIC_COLUMNS, 'status', 'error']
+    header = list(rows[0]) if rows else ['run', 'trial', *METRIC_COLUMNS, 'status', 'walk',
+                                         'error']
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator='\n')
     writer.writerow(header)

@@ -131,7 +131,9 @@ def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[st
         mine.update({k: v for k, v in subject.items() if k in declared})
         mine.update({k: v for k, v in cli.items() if k in declared})
         mine.update(req.overrides.get(cls.NAME, {}))
-    params.setdefault('recorder', {})['output_dir'] = str(Path(req.out_dir) / 'bag')
+    recorder = params.setdefault('recorder', {})
+    recorder['output_dir'] = str(Path(req.out_dir) / 'bag')
+    recorder['end_grace_s'] = -1.0   # the pipeline closes the bag itself (metadata first)
     return params
 
 
@@ -217,6 +219,7 @@ def run_pipeline(
                 recorder.set_metadata(key, value)
             if on_runtime is not None:
                 on_runtime(runtime)
+            runtime.observe(_end_when_fallen(runtime))
             stats = _run_with_progress(runtime, until_s, progress)
             recorder.set_metadata('realtime_factor', repr(stats.realtime_factor))
         except KeyboardInterrupt:
@@ -231,6 +234,17 @@ def run_pipeline(
     analysis = write_analysis(load_run(bag_dir), out_dir)
     return RunOutcome(out_dir, bag_dir, analysis.metrics, tuple(analysis.figures),
                       analysis.report_path)
+
+
+def _end_when_fallen(runtime: Any) -> Callable[[Any, Any, int], None]:
+    """An observer that ends the run once the plant says the walk fell."""
+    from gait_contract.topics import RUN_STATUS
+
+    def observe(topic: Any, msg: Any, _ns: int) -> None:
+        if topic.name == RUN_STATUS.name and msg.status and msg.status[0].message == 'fell':
+            runtime.end_run()
+
+    return observe
 
 
 def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:

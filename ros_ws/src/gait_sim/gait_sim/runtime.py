@@ -517,7 +517,7 @@ class LocalRuntime:
             self._drain()
             if self._stop or self._pending_clock_ns is not None:
                 break   # stopped, or the clock would pass until_ns
-            if self._now_ns >= until_ns and not self._queue:
+            if self._now_ns >= self._until_ns and not self._queue:
                 break
             if not self._wall_heap:
                 break
@@ -598,6 +598,13 @@ class LocalRuntime:
             callbacks={k: CallbackStats(s.count, s.total_s, s.max_s, s.deadline_misses)
                        for k, s in self._stats.items()},
             log_counts=dict(self._log_counts))
+
+    def end_run(self) -> None:
+        """End the current ``run`` now, once the messages in flight are delivered.
+
+        For a walk that ended before ``until_s`` (it fell); safe from a callback.
+        """
+        self._until_ns = min(self._until_ns, self._now_ns)
 
     def request_stop(self) -> None:
         """Make ``run`` return after the current callback; safe from a signal handler."""

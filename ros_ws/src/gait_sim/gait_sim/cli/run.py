@@ -46,10 +46,23 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                       help='pacing speed-up, simulated s per wall s (with --live; default 1)')
 
 
+EXIT_FAILED = 3
+"""Exit code of a run whose MPC failed on most control steps (``metrics.json`` ``failed``)."""
+EXIT_FELL = 4
+"""Exit code of a run whose walk fell (``metrics.json`` ``fell``)."""
+
+
 def main(args: argparse.Namespace) -> int:
-    """Run, print the summary table; 0 on success, 130 when interrupted."""
+    """Run, print the summary table.
+
+    Returns 0 for a walk that finished (``ok``, or ``degraded`` with a warning line),
+    ``EXIT_FELL`` (4) when it fell, ``EXIT_FAILED`` (3) when the MPC failed on most control
+    steps, 130 when interrupted.
+    """
+    import sys
+
     from gait_contract.errors import GaitInputError
-    from gait_record.metrics import summarise_metrics
+    from gait_record.metrics import status_warning, summarise_metrics
     from gait_sim.pipeline import RunRequest, run_pipeline
 
     if args.rate is not None and not args.live:
@@ -71,4 +84,7 @@ def main(args: argparse.Namespace) -> int:
     print(summarise_metrics(outcome.metrics))
     print(f'wrote {outcome.bag_dir}/, {outcome.out_dir / "metrics.json"}, '
           f'{len(outcome.figures)} figures, {outcome.report}')
-    return 0
+    warning = status_warning(outcome.metrics)
+    if warning is not None:
+        print(f'gait-sim: {warning}', file=sys.stderr)
+    return {'fell': EXIT_FELL, 'failed': EXIT_FAILED}.get(outcome.metrics.get('status'), 0)
