@@ -184,7 +184,7 @@ def test_metrics_json_has_the_design_schema_and_is_deterministic(tmp_path):
     # and the walk's status (issue 15)
     assert set(m1) == {'mode', 'phases', 'mocap', 'subject', 'steps', 'rms_deg',
                        'rms_deg_seed_style', 'joint_rms_deg', 'mpc', 'realtime_factor',
-                       'timing', 'status', 'failure_share', 'fell'}
+                       'timing', 'status', 'failure_share', 'fell', 'gait_lab'}
     assert m1['timing'] == {'timing': None, 'state': None, 'ticks': None,
                             'held_commands': None, 'late_commands': None}
     assert set(m1['rms_deg']) == set(SEGMENTS) == set(m1['rms_deg_seed_style'])
@@ -222,3 +222,32 @@ def test_summary_names_every_number():
     assert 'R thigh' in text and 'seed-style' in text and 'p99' in text
     assert text.count('2.00') >= 10  # raw and seed-style RMS of every segment
     assert '1 failures' in text
+
+
+def test_gait_lab_measures_see_a_stiff_swing_knee() -> None:
+    """An independent check: a model whose swing knee stays straight shows its peak deficit."""
+    from gait_contract.joints import Stance
+    from gait_contract.records import StepPlan
+    from gait_record.metrics import gait_lab
+    from gait_record.run_data import AngleSeries, RunData
+
+    t = np.linspace(0.0, 0.5, 51)
+    plan = StepPlan(0, Stance.RIGHT, 0.0, 0.5, 0.1, np.zeros(5), np.zeros(5), np.zeros(5),
+                    np.zeros(5))
+    capture = np.zeros((t.size, 5))
+    flex = np.radians(60.0) * np.sin(np.pi * t / 0.5) ** 2     # left knee: peak 60 at mid step
+    capture[:, 4] = -flex                                       # left shin behind the thigh
+    model = capture.copy()
+    model[:, 4] = 0.2 * capture[:, 4]                           # stiff: peak 12 deg
+    empty = AngleSeries(np.zeros(0), np.zeros((0, 5)))
+    run = RunData(plant=empty, mocap=empty, reference=empty, plans=(plan,))
+    lab = gait_lab(run, t, model, capture)
+    (knee,) = lab['swing_knee']
+    assert knee['swing'] == 'left'
+    assert knee['capture_peak_deg'] == pytest.approx(60.0)
+    assert knee['model_peak_deg'] == pytest.approx(12.0)
+    assert knee['peak_error_deg'] == pytest.approx(-48.0)
+    assert knee['capture_peak_at'] == pytest.approx(0.5)
+    assert lab['swing_knee_peak_error_max_deg'] == pytest.approx(48.0)
+    assert lab['rom_deg']['left_knee'] == {'model': pytest.approx(12.0),
+                                           'capture': pytest.approx(60.0)}

@@ -30,6 +30,8 @@ All angles inside are rad; every number written is in degrees (``*_deg``) or ms.
 * ``mpc``: counts are the final running counters of ``/mpc/diagnostics`` (they count every
   solve even if a row was lost); solve-time percentiles (linear interpolation) over the
   recorded rows; ``rate_hz`` from the bag metadata (else the median solve rate).
+* ``gait_lab``: hip and knee range of motion and the swing knee's peak flexion per step, model
+  beside capture (``gait_lab``).
 * ``status`` (``STATUSES``: ``ok``, ``degraded``, ``fell``, ``failed``), ``failure_share``
   (failed solves / solves) and ``fell`` (why the walk fell, else null): ``walk_status``.
 * ``timing``: the timing contract (``lockstep`` / ``realtime``, ``gait_contract.timing``) and
@@ -225,6 +227,7 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         'rms_deg_seed_style': _by_name(SEGMENTS, seed),
         'joint_rms_deg': _by_name(JOINTS, joints),
         'mpc': _mpc(run),
+        'gait_lab': gait_lab(run, plant.times_s, plant.angles, mocap_at_plant),
         'timing': _timing(run),
         'realtime_factor': _num(run.realtime_factor),
         **walk_status(run),
@@ -273,6 +276,43 @@ def status_warning(metrics: Mapping[str, Any]) -> str | None:
             'failed': 'the run FAILED'}.get(str(verdict), str(verdict))
     return (f'warning: {what}: {mpc.get("failures", 0)} of {mpc.get("solves", 0)} solves '
             f'failed ({share:.0f} %), {timing.get("held_commands", 0)} commands held')
+
+
+def gait_lab(run: RunData, times_s: NDArray[np.float64], model: NDArray[np.float64],
+             capture: NDArray[np.float64]) -> dict[str, Any]:
+    """Gait-lab measures of the model beside the capture's, at the same stamps (degrees).
+
+    ``rom_deg``: per joint (``JOINTS``), the range of motion (peak to peak of the flexion
+    angle) of model and capture over the compared window. ``swing_knee``: per step, the swing
+    leg's (the leg that is not the step's stance) peak knee flexion over the step, model and
+    capture, and when it happens as a fraction of the step; a stiff-legged swing shows as a
+    model peak far below the capture's. ``swing_knee_peak_error_max_deg``: the largest
+    |model - capture| peak over the steps.
+    """
+    jm, jc = np.degrees(joint_angles(model)), np.degrees(joint_angles(capture))
+    rom = {j: {'model': _num(np.ptp(jm[:, i])) if len(jm) else None,
+               'capture': _num(np.ptp(jc[:, i])) if len(jc) else None}
+           for i, j in enumerate(JOINTS)}
+    steps = []
+    for plan in run.plans:
+        inside = (times_s >= plan.t_start_s - 1e-9) & (times_s <= plan.t_end_s + 1e-9)
+        if np.count_nonzero(inside) < 3:
+            continue
+        side = plan.stance.other.label
+        i = JOINTS.index(f'{side}_knee')
+        t = times_s[inside]
+        km, kc = jm[inside, i], jc[inside, i]
+        am, ac = int(np.argmax(km)), int(np.argmax(kc))
+        steps.append({
+            'index': int(plan.index), 'swing': side,
+            'model_peak_deg': _num(km[am]), 'capture_peak_deg': _num(kc[ac]),
+            'peak_error_deg': _num(km[am] - kc[ac]),
+            'model_peak_at': _num((t[am] - plan.t_start_s) / plan.duration_s),
+            'capture_peak_at': _num((t[ac] - plan.t_start_s) / plan.duration_s),
+        })
+    errors = [abs(s['peak_error_deg']) for s in steps if s['peak_error_deg'] is not None]
+    return {'rom_deg': rom, 'swing_knee': steps,
+            'swing_knee_peak_error_max_deg': max(errors) if errors else None}
 
 
 def _timing(run: RunData) -> dict[str, Any]:
@@ -357,6 +397,13 @@ def summarise_metrics(metrics: Mapping[str, Any]) -> str:
     lines.append(f'steps: {len(steps)}; mode {metrics.get("mode") or "-"}; mocap '
                  f'{metrics.get("mocap") or "-"}; real-time factor '
                  f'{fmt(metrics.get("realtime_factor"))}')
+    lab = metrics.get('gait_lab') or {}
+    knees = lab.get('swing_knee') or []
+    if knees:
+        peaks = ', '.join(f'{fmt(k["model_peak_deg"], 0)}/{fmt(k["capture_peak_deg"], 0)}'
+                          for k in knees)
+        lines.append(f'swing knee peak flexion, model/capture (deg): {peaks}; worst '
+                     f'difference {fmt(lab.get("swing_knee_peak_error_max_deg"), 1)}')
     timing = metrics.get('timing') or {}
     if timing.get('timing'):
         lines.append(f'timing: {timing["timing"]}; run {timing.get("state") or "-"}; '

@@ -122,6 +122,21 @@ def render_report(run: RunData, metrics: Mapping[str, Any], figures: Sequence[Pa
                          f'{st["duration"]:.3f} | '
                          + ' | '.join(fmt(err.get(s)) for s in SEGMENTS) + ' |')
 
+    lab = metrics.get('gait_lab') or {}
+    if lab.get('swing_knee') or lab.get('rom_deg'):
+        lines += ['', '### Gait-lab measures (degrees; model beside capture)', '',
+                  '| step | swing leg | peak knee flexion model | capture | difference | '
+                  'at (fraction of the step) model | capture |',
+                  '|---:|---|---:|---:|---:|---:|---:|']
+        for k in lab.get('swing_knee') or []:
+            lines.append(f'| {k["index"]} | {k["swing"]} | {fmt(k["model_peak_deg"], 1)} | '
+                         f'{fmt(k["capture_peak_deg"], 1)} | {fmt(k["peak_error_deg"], 1)} | '
+                         f'{fmt(k["model_peak_at"])} | {fmt(k["capture_peak_at"])} |')
+        lines += ['', '| range of motion | model | capture |', '|---|---:|---:|']
+        for joint, r in (lab.get('rom_deg') or {}).items():
+            lines.append(f'| {joint.replace("_", " ")} flexion | {fmt(r.get("model"), 1)} | '
+                         f'{fmt(r.get("capture"), 1)} |')
+
     mpc = metrics.get('mpc') or {}
     rate = mpc.get('rate_hz')
     lines += ['', '## Solver', '',

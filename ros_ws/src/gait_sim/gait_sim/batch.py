@@ -103,12 +103,13 @@ TIMING_COLUMNS: tuple[str, ...] = ('solve_ms_p50', 'solve_ms_p99')
 """Wall-clock measurements: they differ between two executions of the same run."""
 
 METRIC_COLUMNS: tuple[str, ...] = (
-    *RMS_COLUMNS, 'rms_mean', 'rms_seed_mean', 'endpoint_max_deg', *TIMING_COLUMNS,
-    'mpc_failures',
+    *RMS_COLUMNS, 'rms_mean', 'rms_seed_mean', 'endpoint_max_deg', 'swing_knee_err_deg',
+    *TIMING_COLUMNS, 'mpc_failures',
 )
 """Numeric result columns (lower is better for all): ``rms_mean`` is the mean raw RMS of the
 four leg segments, ``rms_seed_mean`` the same of the seed-style (smoothed) RMS,
 ``endpoint_max_deg`` the largest |end-point error| over steps and segments (deg),
+``swing_knee_err_deg`` the largest |model - capture| peak swing knee flexion (deg),
 ``mpc_failures`` the MPC's failed solves."""
 
 EXECUTORS: tuple[str, ...] = ('inline', 'processes', 'dask')
@@ -645,6 +646,8 @@ def metric_row(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     row['rms_mean'] = _mean(_num(rms.get(s)) for s in LEG_SEGMENTS)
     row['rms_seed_mean'] = _mean(_num(seed.get(s)) for s in LEG_SEGMENTS)
     row['endpoint_max_deg'] = max(ends) if ends else None
+    row['swing_knee_err_deg'] = _num((metrics.get('gait_lab') or {}).get(
+        'swing_knee_peak_error_max_deg'))
     row['solve_ms_p50'] = _num(mpc.get('solve_ms_p50'))
     row['solve_ms_p99'] = _num(mpc.get('solve_ms_p99'))
     row['mpc_failures'] = _num(mpc.get('failures'))
