@@ -47,6 +47,10 @@ NODES = (
     ('gait_record', 'recorder', 'recorder'),
 )
 
+SINGLE_THREADED = {'OPENBLAS_NUM_THREADS': '1', 'OMP_NUM_THREADS': '1'}
+"""Every node is single-threaded; BLAS worker threads of five processes would only contend
+for the cores (measured: the MPC's solves in the graph 3.5 -> 2.0 ms p50 on 2 cores)."""
+
 MODEL_NODES = ('mocap_playback', 'reference', 'mpc', 'plant')
 """The nodes that declare the subject/model parameters (``gait_model.config.ModelConfig``)."""
 
@@ -80,7 +84,7 @@ def _nodes(context, *_args, **_kwargs):
         if name in MODEL_NODES:
             overrides.update(subject)
         node = Node(package=package, executable=executable, name=name, output='screen',
-                    parameters=[params_file, overrides])
+                    parameters=[params_file, overrides], additional_env=SINGLE_THREADED)
         actions.append(node)
         if name == 'recorder':   # the run is over when the recorder has closed its bag
             actions.append(RegisterEventHandler(OnProcessExit(

@@ -187,6 +187,10 @@ class EndpointMpc:
         self.failures = 0
         self.deadline_misses = 0
         self.rti_fallbacks = 0
+        self.rti_fallback = True
+        """Run the full solver when a real-time iteration fails its check (default). Off
+        (``timing: realtime``): a finite iterate is used as it is (``ACCEPTABLE``) and one
+        that is not holds the last plan: no control step waits for a full solve."""
         """Real-time iterations whose result failed the check (the full solver ran)."""
         self._ballistic: dict[int, Any] = {}
         self.reset()
@@ -302,9 +306,9 @@ class EndpointMpc:
         if use_rti:
             a_init = self._shifted_accelerations(self._prev, t_s, tau, h)
             sol, torques, iterations, status_text = self._solve_rti(a_init, p, lbg, ubg)
-            success = sol is not None
+            success = sol is not None and status_text == 'RTI'
             unified = ''
-        if sol is None:
+        if sol is None and (self.rti_fallback or not use_rti):
             if use_rti:
                 x_init, lam_g, lam_x = self._rollout(a_init, h, x), None, None
             else:
@@ -339,9 +343,10 @@ class EndpointMpc:
         else:
             v, violation, finite = solution_quality(sol, lbg, ubg)
         success = finite and success
-        usable = finite and violation <= _FEASIBILITY_TOL and (
+        unchecked = status_text == 'RTI_UNCHECKED'
+        usable = finite and (violation <= _FEASIBILITY_TOL or unchecked) and (
             success or status_text in _IPOPT_ACCEPTABLE or unified in _LIMITED
-            or s.solver == 'sqp_rti')
+            or s.solver == 'sqp_rti' or unchecked)
         if not usable or v is None or sol is None:
             self.failures += 1
             return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining,
@@ -545,6 +550,8 @@ class EndpointMpc:
                'lam_x': np.zeros(res.x.size), 'violation': res.violation}
         if not (res.finite and res.qp_ok and res.violation <= _FEASIBILITY_TOL):
             self.rti_fallbacks += 1
+            if not self.rti_fallback and res.finite and res.qp_ok:
+                return sol, res.torques, res.steps, 'RTI_UNCHECKED'
             return None, None, res.steps, 'RTI_FALLBACK'
         return sol, res.torques, res.steps, 'RTI'
 

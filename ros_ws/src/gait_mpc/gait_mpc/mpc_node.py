@@ -21,8 +21,10 @@ plant holds over the current tick, as far as the MPC can tell from when it sent 
 through the heel strike if the step changes there),
 solves from that and stamps the command with the next tick (a state whose tick the plant's
 clock has already passed is skipped: its answer would be late; counted in
-``stale_states``); its first command (the first
-step's start tick, from the step's planned start state) is sent before it reports ready. A
+``stale_states``; and a real-time iteration that fails its check is used as it is, or the last
+plan held, never followed by a full solve: ``EndpointMpc.rti_fallback`` off); its first
+command (the first step's start tick, from the step's planned start state) is sent before it
+reports ready. A
 second state with the same stamp gets the last command again without a new solve. After the
 last step's end nothing is published. It reports ``/gait/ready`` once it holds every plan
 the playback announced (and the captured boundaries its reference needs), has presolved them
@@ -217,6 +219,8 @@ class MpcNode:
         self.rate_hz = self.settings.rate_hz
         self.delay = (DelayCompensation(model, self.rate_hz, self.mpc)
                       if self.timing == REALTIME else None)
+        if self.delay is not None and isinstance(self.mpc, EndpointMpc):
+            self.mpc.rti_fallback = False   # realtime: no control step waits for a full solve
         self._captured: dict[int, StepPlan] = {}
         self._capture: tuple[np.ndarray, np.ndarray] | None = None   # tracking: (t, angles)
         self._steps_expected: int | None = None

@@ -60,6 +60,9 @@ def _parser() -> argparse.ArgumentParser:
                    'trials if ../shared is there, else the bundled default gait)')
     p.add_argument('--timings', default='lockstep,realtime', help='comma-separated')
     p.add_argument('--phases', default='', help='seed or double-support (default: YAML)')
+    p.add_argument('--config', type=Path, default=None,
+                   help='ROS 2 parameter YAML for both runs (gait-sim run --config, the '
+                        'launch\'s params_file), e.g. another control rate')
     p.add_argument('--repeat', type=int, default=1, help='launches per trial and timing')
     p.add_argument('--load', type=int, default=0, help='busy processes during launches')
     p.add_argument('--timeout', type=float, default=600.0, help='s per launch')
@@ -94,6 +97,8 @@ def main(argv: list[str] | None = None) -> int:
         print(build.stdout[-3000:], file=sys.stderr)
         return _fail(f'colcon build failed (exit {build.returncode})')
     trials = args.trials or _default_trials(src)
+    if args.config is not None:
+        trials = [*trials, '--config', str(args.config.resolve())]
     rest = [*trials, '--timings', args.timings, '--phases', args.phases, '--repeat',
             str(args.repeat), '--load', str(args.load), '--timeout', str(args.timeout),
             '--stage', 'compare', '--install', str(work / 'install'), '--keep', str(work)]
@@ -109,11 +114,13 @@ def _busy() -> None:   # pragma: no cover - a load generator
         pass
 
 
-def _launch(trial: str, timing: str, phases: str, out: Path,
-            timeout: float) -> tuple[int, float]:
+def _launch(trial: str, timing: str, phases: str, out: Path, timeout: float,
+            config: Path | None = None) -> tuple[int, float]:
     """``ros2 launch`` of the graph; ``(exit code, wall s)``; a hung launch gets SIGINT."""
     cmd = ['ros2', 'launch', 'gait_bringup', 'gait.launch.py', f'output_dir:={out}',
            f'timing:={timing}']
+    if config is not None:
+        cmd.append(f'params_file:={config}')
     if trial:
         cmd.append(f'mocap_file:={trial}')
     if phases:
@@ -153,7 +160,7 @@ def _compare(args: argparse.Namespace) -> int:
             local_dir = work / f'local_{name}_{timing}'
             shutil.rmtree(local_dir, ignore_errors=True)
             local = run_pipeline(RunRequest(   # steps, like the launch: the YAML's (2)
-                out_dir=local_dir, mocap=Path(trial) if trial else None,
+                out_dir=local_dir, mocap=Path(trial) if trial else None, config=args.config,
                 timing=timing, phases=args.phases or None), progress=False)
             ref = load_run(local.bag_dir)
             for rep in range(args.repeat):
@@ -162,7 +169,8 @@ def _compare(args: argparse.Namespace) -> int:
                 for p in busy:
                     if not p.is_alive():
                         p.start()
-                code, wall = _launch(trial, timing, args.phases, out, args.timeout)
+                code, wall = _launch(trial, timing, args.phases, out, args.timeout,
+                                     args.config)
                 row = {'trial': name, 'timing': timing, 'run': rep, 'exit': code,
                        'wall_s': round(wall, 1), 'load': args.load}
                 try:
