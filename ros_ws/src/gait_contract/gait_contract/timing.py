@@ -32,7 +32,6 @@ node it awaits has said it is ready (subscriptions matched, solver compiled and 
 from __future__ import annotations
 
 import math
-from collections.abc import Iterable
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -57,7 +56,6 @@ __all__ = [
     'command_stamp',
     'command_tick',
     'parse_node_list',
-    'ready_nodes',
     'ready_record',
 ]
 
@@ -128,11 +126,6 @@ def ready_record(node: str, stamp_s: float, **values: object) -> DiagnosticRecor
     return DiagnosticRecord(stamp_s=stamp_s, name=node, level=0, message='ready',
                             hardware_id='gait', values=tuple(
                                 (str(k), str(v)) for k, v in sorted(values.items())))
-
-
-def ready_nodes(records: Iterable[DiagnosticRecord]) -> dict[str, dict[str, str]]:
-    """``{node: values}`` of the ready messages among ``records``."""
-    return {r.name: dict(r.values) for r in records if r.message == 'ready'}
 
 
 @dataclass

@@ -101,8 +101,7 @@ from gait_plant.fall import FallLimits, fall_reason
 from gait_plant.plant import Plant, PlantSettings
 
 __all__ = ['DEFAULT_DEADLINE_S', 'DS_DIAGNOSTICS', 'FOOT_PARAMETERS', 'LEG_OFFSET_M',
-           'TOE_OFF_LEAD_KEY', 'PlantNode', 'foot_geometry', 'run_status_values',
-           'stick_figure']
+           'TOE_OFF_LEAD_KEY', 'PlantNode', 'foot_geometry', 'stick_figure']
 
 DS_DIAGNOSTICS: tuple[str, ...] = (
     'phase', 'toe_fy_min_n', 'stance_ry_min_n', 'tension_samples', 'heel_samples',
@@ -115,11 +114,6 @@ or the swing ankle below the ground, and the largest closed-chain residual (m)."
 
 DEFAULT_DEADLINE_S = 5.0
 """Lockstep deadline (wall s): far above any solve, so only a lost or dead MPC trips it."""
-
-
-def run_status_values(record: DiagnosticRecord) -> dict[str, str]:
-    """The ``/gait/run_status`` values as a dict (``state``, ``timing``, counts)."""
-    return {'state': record.message, **dict(record.values)}
 
 
 LEG_OFFSET_M = 0.1
