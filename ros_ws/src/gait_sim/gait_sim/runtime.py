@@ -474,7 +474,7 @@ class LocalRuntime:
         self._progress = progress
         self._last_progress = wall0
         if self._clocked:
-            self._run_clocked(until_ns)
+            self._run_clocked()
         else:
             self._run_timers(until_ns)
         self._chain_period_s = None
@@ -509,7 +509,7 @@ class LocalRuntime:
             self._drain()
             self._report_progress()
 
-    def _run_clocked(self, until_ns: int) -> None:
+    def _run_clocked(self) -> None:
         """With a clock publisher: messages, clock jumps, and wall timers when idle."""
         progress_wall = self._wall_ns
         progress_sim = self._now_ns
