@@ -41,6 +41,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='column that picks the best setting, lowest mean (default '
                              f'rms_mean: mean raw RMS of the four leg segments); one of '
                              f'{", ".join(METRIC_COLUMNS)}')
+    parser.add_argument('--loso', action='store_true',
+                        help='leave one subject out: per subject, the setting best on the '
+                             'others (by --metric) scored on that subject; DIR/loso.md')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
@@ -75,4 +78,16 @@ def main(args: argparse.Namespace) -> int:
               f'{result.best.mean[result.metric]:.3f}')
     print(f'wrote {result.results_csv}, {result.results_md}, {result.summary_md}'
           + (f', {result.plot}' if result.plot else ''))
+    if args.loso:
+        from gait_sim.batch import RMS_COLUMNS
+        from gait_sim.validation import leave_one_subject_out, loso_markdown
+
+        held = leave_one_subject_out(result.rows, grid.keys, result.metric)
+        columns = [*RMS_COLUMNS, 'rms_mean', 'swing_knee_err_deg']
+        text = loso_markdown(held, columns, result.metric,
+                             result.best.mean if result.best is not None else None)
+        path = result.out_dir / 'loso.md'
+        path.write_text('# Leave one subject out\n\n' + text, encoding='utf-8')
+        print(text, end='')
+        print(f'wrote {path}')
     return 0 if result.failed == 0 else 1

@@ -1,0 +1,47 @@
+"""Leave-one-subject-out selection over a batch's results (an independent hand count)."""
+
+from __future__ import annotations
+
+from gait_sim.validation import leave_one_subject_out, loso_markdown, subject_of
+
+
+def _row(trial: str, effort: float, rms: float, status: str = 'ok') -> dict:
+    return {'trial': trial, 'mpc.mpc.weights.effort': effort, 'rms_mean': rms,
+            'rms_trunk': rms / 2, 'status': status}
+
+
+def test_subjects_from_cmu_names() -> None:
+    assert subject_of('07_04') == '07' and subject_of('08_09') == '08'
+    assert subject_of('FunctionalWalk') == 'FunctionalWalk'
+
+
+def test_each_subject_is_scored_with_the_setting_best_on_the_others() -> None:
+    rows = [  # setting A (effort 0.3) is best for 02 and 07, setting B for 08
+        _row('02_01', 0.3, 3.0), _row('02_01', 1.0, 5.0),
+        _row('07_01', 0.3, 4.0), _row('07_01', 1.0, 6.0),
+        _row('07_03', 0.3, 4.0), _row('07_03', 1.0, 6.0),
+        _row('08_03', 0.3, 9.0), _row('08_03', 1.0, 2.0),
+    ]
+    held = {h.subject: h for h in leave_one_subject_out(rows, ['mpc.mpc.weights.effort'])}
+    assert set(held) == {'02', '07', '08'}
+    # without 02: A = mean(4, 4, 9) = 5.67, B = mean(6, 6, 2) = 4.67 -> B, scored 5.0 on 02
+    assert held['02'].setting == {'mpc.mpc.weights.effort': 1.0}
+    assert abs(held['02'].chosen_on - 14 / 3) < 1e-12
+    assert [r['rms_mean'] for r in held['02'].rows] == [5.0]
+    # without 07: A = mean(3, 9) = 6, B = mean(5, 2) = 3.5 -> B; without 08: A (3.67 < 5.67)
+    assert held['07'].setting == {'mpc.mpc.weights.effort': 1.0}
+    assert [r['rms_mean'] for r in held['07'].rows] == [6.0, 6.0]
+    assert held['08'].setting == {'mpc.mpc.weights.effort': 0.3}
+    text = loso_markdown(list(held.values()), ['rms_mean', 'rms_trunk'], 'rms_mean',
+                         {'rms_mean': 4.0, 'rms_trunk': 2.0})
+    assert '| **held-out mean** | | | | 6.50 | 3.25 |' in text   # (5 + 6 + 6 + 9) / 4
+    assert 'in-sample best setting' in text
+
+
+def test_a_setting_with_failed_runs_is_not_chosen_while_another_has_none() -> None:
+    rows = [_row('02_01', 0.3, 3.0), _row('02_01', 1.0, 5.0),
+            _row('07_01', 0.3, 1.0, status='failed'), _row('07_01', 1.0, 6.0),
+            _row('07_03', 0.3, 1.0), _row('07_03', 1.0, 6.0)]
+    held = {h.subject: h for h in leave_one_subject_out(rows, ['mpc.mpc.weights.effort'])}
+    assert held['02'].setting == {'mpc.mpc.weights.effort': 1.0}   # A failed on 07_01
+    assert leave_one_subject_out([_row('02_01', 0.3, 3.0)], ['mpc.mpc.weights.effort']) == []
