@@ -51,6 +51,7 @@ __all__ = [
     'TIMINGS',
     'TIMING_KEY',
     'CommandGate',
+    'announced_steps',
     'check_timing',
     'command_record',
     'command_stamp',
@@ -126,6 +127,20 @@ def ready_record(node: str, stamp_s: float, **values: object) -> DiagnosticRecor
     return DiagnosticRecord(stamp_s=stamp_s, name=node, level=0, message='ready',
                             hardware_id='gait', values=tuple(
                                 (str(k), str(v)) for k, v in sorted(values.items())))
+
+
+def announced_steps(record: object) -> int | None:
+    """The number of steps the playback announces in its ``/gait/ready``.
+
+    ``None`` for another node's message or one without a valid count.
+    """
+    if getattr(record, 'name', '') != 'mocap_playback':
+        return None
+    try:
+        steps = int(dict(getattr(record, 'values', ()))['steps'])
+    except (KeyError, TypeError, ValueError):
+        return None
+    return steps if steps >= 0 else None
 
 
 @dataclass

@@ -85,6 +85,7 @@ from gait_contract.timing import (
     REALTIME,
     TIMING_KEY,
     TIMINGS,
+    announced_steps,
     check_timing,
     command_record,
     command_tick,
@@ -257,13 +258,14 @@ class MpcNode:
                 and self.ds_settings.tracking_weight > 0)
 
     def _on_ready(self, record: Any) -> None:
-        if getattr(record, 'name', '') == 'mocap_playback':
-            try:
-                self._steps_expected = int(dict(record.values)['steps'])
-            except (KeyError, TypeError, ValueError):
-                self._warn_once('ready', 'ignoring a playback ready message without steps')
-                return
-            self._check_ready()
+        if getattr(record, 'name', '') != 'mocap_playback':
+            return
+        steps = announced_steps(record)
+        if steps is None:
+            self._warn_once('ready', 'ignoring a playback ready message without steps')
+            return
+        self._steps_expected = steps
+        self._check_ready()
 
     def _on_captured(self, record: Any) -> None:
         try:

@@ -75,6 +75,7 @@ from gait_contract.timing import (
     TIMING_KEY,
     TIMINGS,
     CommandGate,
+    announced_steps,
     check_timing,
     command_stamp,
     parse_node_list,
@@ -208,6 +209,7 @@ class PlantNode:
         self._qplans: tuple[StepPlan, ...] = ()
         self._current: StepPlan | None = None
         self._ready: dict[str, dict[str, str]] = {}
+        self._steps_expected: int | None = None   # as the playback announces
         self._waiting_since = 0.0
         self._warned: set[str] = set()
         self.started = False
@@ -248,6 +250,9 @@ class PlantNode:
     def _on_ready(self, record: Any) -> None:
         if getattr(record, 'message', '') == 'ready':
             self._ready[str(record.name)] = dict(record.values)
+            steps = announced_steps(record)
+            if steps is not None:
+                self._steps_expected = steps
 
     def _on_command(self, record: Any) -> None:
         try:
@@ -287,8 +292,7 @@ class PlantNode:
         """Every awaited node is ready, the plans are all here, the graph is matched."""
         if not self._qplans or any(n not in self._ready for n in self.await_nodes):
             return False
-        steps = self._ready.get('mocap_playback', {}).get('steps')
-        if steps is not None and len(self._qplans) < int(steps):
+        if self._steps_expected is not None and len(self._qplans) < self._steps_expected:
             return False
         ctx = self._ctx
         if 'mpc' in self.await_nodes and (ctx.subscription_count(PLANT_SEGMENT_ANGLES) < 1
@@ -343,12 +347,13 @@ class PlantNode:
             else:
                 self.plant.change_stance(nxt.stance)
             self._current = nxt
+        state, points = self.plant.segment_state(), self.plant.joint_points()  # once a tick
         if not self.finished:
-            self._check_fall()
+            self._check_fall(state[0], points)
         self._pub_clock.publish(ClockRecord(self.plant.t_s))
         if not self.finished:
             self._begin_tick()
-        self._publish()
+        self._publish(state, points)
         if isinstance(self.plant, DoubleSupportPlant):
             self._publish_diagnostics(self.plant, n_log)
         if self.fell is not None:
@@ -358,15 +363,10 @@ class PlantNode:
         else:
             self._choose()
 
-    def _check_fall(self) -> None:
+    def _check_fall(self, angles: np.ndarray, points: Mapping[str, np.ndarray]) -> None:
         """End the walk as fallen once the state leaves the region of walking."""
-        x = self.plant.x
-        if np.all(np.isfinite(x)):
-            angles = self.plant.segment_state()[0]
-            hip = float(self.plant.joint_points()['hip'][1] - self.plant.stance_ankle[1])
-        else:
-            angles, hip = np.full(5, np.nan), math.nan
-        reason = fall_reason(x, angles, hip, self._leg_m, self.fall_limits)
+        hip = float(points['hip'][1] - self.plant.stance_ankle[1])
+        reason = fall_reason(self.plant.x, angles, hip, self._leg_m, self.fall_limits)
         if reason is not None:
             self.fell = reason
             self.finished = True
@@ -385,13 +385,15 @@ class PlantNode:
                 ('deadline_s', repr(self.deadline_s)),
                 *((('fell', self.fell),) if self.fell is not None else ()))))
 
-    def _publish(self) -> None:
-        angles, rates, efforts = self.plant.segment_state()
+    def _publish(self, state: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                 points: Mapping[str, np.ndarray] | None = None) -> None:
+        angles, rates, efforts = self.plant.segment_state() if state is None else state
         stamp = self.plant.t_s
         self._pub_state.publish(JointStateRecord(
             stamp_s=stamp, names=SEGMENTS, position=angles, velocity=rates, effort=efforts))
         self._pub_markers.publish(stick_figure(
-            self.plant.joint_points(), self.plant.stance.label == 'right', stamp))
+            self.plant.joint_points() if points is None else points,
+            self.plant.stance.label == 'right', stamp))
         self.published += 1
 
     def _publish_diagnostics(self, plant: DoubleSupportPlant, n_log: int) -> None:

@@ -27,7 +27,7 @@ from gait_contract.joints import SEGMENTS, segments_from_coordinates
 from gait_contract.node_api import NodeContext
 from gait_contract.records import JointStateRecord, StepPlan
 from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
-from gait_contract.timing import ready_record
+from gait_contract.timing import announced_steps, ready_record
 from gait_contract.topics import READY, REFERENCE_SEGMENT_ANGLES, STEP_PLAN
 from gait_model.config import ModelConfig
 from gait_model.double_support import TOE_OFF_LEAD_KEY, TOE_OFF_LEAD_S
@@ -75,11 +75,9 @@ class ReferenceNode:
         ctx.create_timer(1.0 / rate, self._on_timer)
 
     def _on_ready(self, record: Any) -> None:
-        if getattr(record, 'name', '') == 'mocap_playback':
-            try:
-                self._steps_expected = int(dict(record.values)['steps'])
-            except (KeyError, TypeError, ValueError):
-                return
+        steps = announced_steps(record)
+        if steps is not None:
+            self._steps_expected = steps
             self._check_ready()
 
     def _check_ready(self) -> None:
