@@ -209,7 +209,7 @@ def test_double_support_plans_are_the_landing_consistent_ones() -> None:
     from gait_model.dynamics import relabel
     from gait_mpc.double_support import DoubleSupportSettings, landing_plans
 
-    seed = PlaybackNode(FakeContext(steps=2))
+    seed = PlaybackNode(FakeContext(steps=2, phases='seed'))
     ctx = FakeContext(steps=2, phases='double-support')
     node = PlaybackNode(ctx)
     published = [StepPlan.from_array(r.data) for _, r in ctx.published[STEP_PLAN.name]]

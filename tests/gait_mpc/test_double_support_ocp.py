@@ -286,3 +286,132 @@ def test_without_double_support_the_plans_run_in_single_support() -> None:
     out = simulate_phases([plan], model, SETTINGS.replace(knots=8))
     assert out.phase.sum() == 0 and out.toe_force.shape[0] == 0
     assert all(r.w[5] == 0.0 for r in out.loop.results)
+
+
+@pytest.fixture(scope='module')
+def ipopt_instance(walk):
+    """One double-support NLP instance (first step, a few ticks in), IPOPT's tight optimum
+    and a real-time iteration on the same problem."""
+    from gait_mpc.rti import RtiSolver
+
+    mpc, plans, _ = walk
+    tight = DoubleSupportMpc(mpc.model, SETTINGS.replace(solver='ipopt', tol=1e-10),
+                             reference=mpc.reference)
+    q = quantise_plans(plans, SETTINGS.rate_hz)
+    plan = phase_target(q[0], q[1])
+    captured = {}
+    full = tight.ocp.solver
+
+    def recording(**kw):
+        sol = full(**kw)
+        captured.update(args=kw, x=np.array(sol['x']).ravel())
+        return sol
+
+    recording.stats = full.stats  # type: ignore[attr-defined]
+    tight.ocp.solver = recording
+    r = tight.solve(plan.t_start_s, np.concatenate([plan.z0, plan.dz0]), plan)
+    assert r.success
+    return tight, captured, RtiSolver(tight.ocp, jit=False)
+
+
+def _controls(ocp, v):
+    lay = ocp.layout
+    n, sx, su = lay.knots, lay.NXS, lay.NUS
+    return np.asarray(v)[:n * (sx + su)].reshape(n, sx + su)[:, sx:].reshape(-1)
+
+
+def test_least_squares_residual_is_the_cost(ipopt_instance) -> None:
+    tight, cap, _ = ipopt_instance
+    ocp, args = tight.ocp, cap['args']
+    import casadi as ca
+    f_res = ca.Function('r', [ocp._nlp['x'], ocp._nlp['p']], [ocp._residual])
+    f_cost = ca.Function('f', [ocp._nlp['x'], ocp._nlp['p']], [ocp._nlp['f']])
+    rng = np.random.default_rng(2)
+    for v in (cap['x'], cap['x'] + rng.normal(0, 0.05, cap['x'].size)):
+        assert float(ca.sumsqr(f_res(v, args['p']))) == pytest.approx(
+            float(f_cost(v, args['p'])), rel=1e-12)
+
+
+def test_real_time_iteration_converges_to_the_ipopt_optimum(ipopt_instance) -> None:
+    tight, cap, rti = ipopt_instance
+    args, ocp = cap['args'], tight.ocp
+    u_opt = _controls(ocp, cap['x'])
+    u0 = u_opt + np.random.default_rng(4).normal(0.0, 0.05, u_opt.shape)
+    one = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    many = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=25, tol=-1.0)
+    w_opt = np.array(ocp.f_torques(cap['x'], args['p']))
+    err_one = np.abs(one.torques - w_opt).max()
+    err_many = np.abs(many.torques - w_opt).max()
+    assert many.qp_ok and many.violation < 1e-8
+    assert err_many < 1e-3 < err_one        # N·m: the same KKT point as IPOPT
+    # every iterate keeps the dynamics exactly, from the measured state
+    eq = ocp._kinds == 'eq'
+    assert np.abs(many.g[eq]).max() < 1e-12 and np.abs(one.g[eq]).max() < 1e-12
+    np.testing.assert_allclose(many.x[:16], args['lbx'][:16], atol=1e-12)
+    # the double-support rows of the first knots (toe on the ground) hold at the optimum
+    ds_rows = (args['lbg'] == args['ubg']) & ~eq
+    assert ds_rows.sum() >= 2 and np.abs(many.g[ds_rows]).max() < 1e-8
+
+
+def test_warm_active_set_gives_the_qp_solvers_step(ipopt_instance) -> None:
+    """The hot-started KKT solve returns what DAQP returns, and only when it is right."""
+    tight, cap, rti = ipopt_instance
+    args = cap['args']
+    u0 = _controls(tight.ocp, cap['x']) + 0.02
+    rti.warm_active_set = False
+    rti._active[:] = 0
+    qp = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    active = rti._active.copy()
+    inequality = ~(args['lbg'][rti.rows] == args['ubg'][rti.rows])
+    assert np.count_nonzero(active[inequality]) >= 1     # a case with active inequalities
+    rti.warm_active_set = True
+    before = rti.warm_steps
+    warm = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    assert rti.warm_steps == before + 1                  # the QP solver did not run
+    np.testing.assert_allclose(warm.x, qp.x, atol=1e-5)   # (DAQP stops at its tolerance)
+    np.testing.assert_allclose(warm.lam_g, qp.lam_g, rtol=1e-3, atol=1e-4)
+    # a wrong guess (every active row dropped) is detected and handed to the QP solver
+    rti._active[:] = 0
+    calls = rti.qp_calls
+    again = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    assert rti.qp_calls == calls + 1
+    np.testing.assert_allclose(again.x, qp.x, atol=1e-12)
+
+
+def test_real_time_iteration_walk_matches_ipopt_every_step(walk) -> None:
+    """The default double-support controller (RTI) walks as IPOPT solving every control step."""
+    mpc, plans, out = walk
+    assert mpc.settings.solver == 'rti'
+    statuses = [r.solver_status for r in out.loop.results]
+    assert set(statuses) <= {'RTI', 'RTI_UNCONVERGED', 'Solve_Succeeded'}
+    # presolved steps: the loop is real-time iterations, IPOPT (fallback) on a few at most
+    assert statuses.count('RTI') >= 0.85 * len(statuses)
+    assert statuses.count('Solve_Succeeded') <= 3
+    model = CONFIG.build()
+    full = simulate_phases(plans, model, SETTINGS.replace(solver='ipopt'),
+                           reference=mpc.reference)
+    assert full.loop.failures == 0
+    # (one Gauss-Newton step per control step is not a converged solve: measured 0.05-0.37
+    # deg RMS here, and within 0.1 deg of IPOPT's RMS vs the capture on the six CMU trials)
+    diff = np.degrees(out.loop.angles - full.loop.angles)
+    rms = np.sqrt(np.mean(diff ** 2, axis=0))
+    assert rms.max() < 0.5 and np.abs(diff).max() < 1.5, (rms, np.abs(diff).max())
+
+
+def test_a_controller_that_cannot_follow_stops_paying_for_full_solves(walk) -> None:
+    """Tiny torque bounds: IPOPT fails the presolve, so every control step is a real-time
+    iteration (no full solve), each failure counted; nothing raises."""
+    mpc, plans, _ = walk
+    weak = SETTINGS.replace(hip_flexion_nm=5.0, hip_extension_nm=5.0, knee_extension_nm=5.0,
+                            knee_flexion_nm=5.0, ankle_plantarflexion_nm=5.0,
+                            ankle_dorsiflexion_nm=5.0)
+    core = DoubleSupportMpc(mpc.model, weak, reference=mpc.reference)
+    q = quantise_plans(plans, SETTINGS.rate_hz)
+    plan = phase_target(q[0], q[1])
+    assert core.prepare(plan, np.concatenate([plan.z0, plan.dz0])).held
+    x = np.concatenate([plan.z0, plan.dz0])
+    results = [core.solve(plan.t_start_s + k * 0.01, x, plan) for k in range(5)]
+    assert core.solves == 5 and core.failures == 5
+    assert all(r.held for r in results)
+    assert all(r.solver_status.startswith('RTI') for r in results)   # never IPOPT
+    assert all(r.iterations <= 1 for r in results)                    # one probe step each

@@ -24,7 +24,7 @@ from gait_mpc.mpc_node import MpcNode
 from gait_plant.plant_node import PlantNode
 from tests.fake_context import Bus, FakeContext
 
-FAST = {'mpc.knots': 6, 'mpc.jit': False}
+FAST = {'mpc.knots': 6, 'mpc.jit': False, 'phases': 'seed'}
 
 
 def _state(plan, t, z=None, dz=None):
@@ -145,10 +145,11 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
         phase_target,
     )
     from gait_mpc.settings import MpcSettings
+    from gait_mpc.targets import nominal_start_state
 
     bus = Bus()
     n = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'phases': 'double-support'}))
-    assert isinstance(n.mpc, DoubleSupportMpc) and n.settings.solver == 'ipopt'
+    assert isinstance(n.mpc, DoubleSupportMpc) and n.settings.solver == 'rti'
     assert n.mpc.reference is None and n.ds_settings.tracking_weight > 0
     sch, plans = _default_gait()
     for plan in plans:
@@ -170,7 +171,11 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
                                    stance_delay=n.ds_settings.stance_delay)
     core = DoubleSupportMpc(cases.model(), MpcSettings(knots=6, jit=False),
                             reference=reference)
-    res = core.solve(0.0, np.concatenate([first.z0, first.dz0]), phase_target(q0, q1))
+    t0, t1 = phase_target(q0, q1), phase_target(q1, None)   # presolved as the node does
+    core.prepare(t0, nominal_start_state(t0, None))
+    core.prepare(t1, nominal_start_state(t1, t0))
+    res = core.solve(0.0, np.concatenate([first.z0, first.dz0]), t0)
+    assert res.solver_status == 'RTI'   # the first control step is a real-time iteration
     np.testing.assert_allclose(cmd.data, torques_from_inputs(res.w, first.stance), atol=1e-9)
     trailing_ankle = TORQUES.index(f'{first.stance.other.label}_ankle')
     assert abs(cmd.data[trailing_ankle]) > 1.0            # the trailing foot pushes off

@@ -65,3 +65,11 @@ def test_bad_settings_raise_one_line_config_errors(key, value):
     message = str(info.value)
     assert '\n' not in message and key in message
     assert isinstance(info.value, GaitInputError)
+
+
+def test_solve_budget_defaults_to_twenty_periods() -> None:
+    assert MpcSettings().solve_budget == pytest.approx(0.2)
+    assert MpcSettings(rate_hz=50.0).solve_budget == pytest.approx(0.4)
+    assert MpcSettings(solve_budget_s=0.05).solve_budget == 0.05
+    with pytest.raises(ConfigError, match='solve_budget_s'):
+        MpcSettings(solve_budget_s=-1.0)

@@ -168,3 +168,37 @@ def test_bad_inputs() -> None:
         p.advance(np.zeros(6), -0.01)
     with pytest.raises(ValueError):
         DoubleSupportPlant(MODEL, baumgarte_hz=-1.0)
+
+
+def test_compiled_step_matches_the_numpy_projections() -> None:
+    """One call per control step (RK4, projections, forces) = the step-by-step numpy path."""
+    a = DoubleSupportPlant(MODEL, PlantSettings())
+    b = DoubleSupportPlant(MODEL, PlantSettings())
+    w = np.array([5.0, -3.0, 2.0, -1.0, -20.0, -10.0])
+    for p in (a, b):
+        p.reset(_plan(toe_off_s=0.05))
+    for _ in range(4):
+        xa = a.advance(w, 0.01)
+        b.w = w.copy()   # (the step-by-step path, as the fallback runs it)
+        xb = b._advance_double_stepwise(w, 10, 0.001)
+        np.testing.assert_allclose(xa, xb, rtol=0, atol=1e-12)
+        np.testing.assert_allclose(a.x, b.x, rtol=0, atol=1e-12)
+        assert a.t_s == pytest.approx(b.t_s, abs=1e-15)
+    ta, fa, sa = a.log.arrays()
+    tb, fb, sb = b.log.arrays()
+    np.testing.assert_allclose(ta, tb, atol=1e-15)
+    np.testing.assert_allclose(fa, fb, rtol=1e-9, atol=1e-8)    # N
+    np.testing.assert_allclose(sa, sb, rtol=1e-9, atol=1e-8)
+    assert a.log.max_constraint_m == pytest.approx(b.log.max_constraint_m, rel=1e-6)
+    assert (a.log.tension_samples, a.log.heel_samples) == (b.log.tension_samples,
+                                                           b.log.heel_samples)
+
+
+def test_an_unprojectable_step_falls_back_to_the_numpy_path() -> None:
+    """A toe out of reach: the compiled projection cannot close the chain, the numpy one says
+    so."""
+    p = DoubleSupportPlant(MODEL, PlantSettings())
+    p.reset(_plan())
+    p.toe = p.toe + np.array([5.0, 0.0])    # beyond the reach of both legs
+    with pytest.raises(ValueError, match='out of reach'):
+        p.advance(np.zeros(6), 0.01)

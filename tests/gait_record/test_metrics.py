@@ -184,7 +184,7 @@ def test_metrics_json_has_the_design_schema_and_is_deterministic(tmp_path):
     # and the walk's status (issue 15)
     assert set(m1) == {'mode', 'phases', 'mocap', 'subject', 'steps', 'rms_deg',
                        'rms_deg_seed_style', 'joint_rms_deg', 'mpc', 'realtime_factor',
-                       'timing', 'status', 'failure_share', 'fell', 'gait_lab'}
+                       'startup_wall_s', 'timing', 'status', 'failure_share', 'fell', 'gait_lab'}
     assert m1['timing'] == {'timing': None, 'state': None, 'ticks': None,
                             'held_commands': None, 'late_commands': None}
     assert set(m1['rms_deg']) == set(SEGMENTS) == set(m1['rms_deg_seed_style'])

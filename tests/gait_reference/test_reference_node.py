@@ -77,7 +77,7 @@ ZT = np.array([0.02, 0.30, -0.28, 0.05, -0.45])
 
 @pytest.fixture
 def ctx() -> FakeContext:
-    return FakeContext(dict(ReferenceNode.PARAMETERS))
+    return FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'seed'})
 
 
 def _angles(ctx: FakeContext) -> list[JointStateRecord]:
@@ -220,7 +220,7 @@ def test_double_support_mode_references_both_phases_of_a_step() -> None:
     np.testing.assert_allclose(coordinates_from_segments(out[-1].position, Stance.RIGHT), ZT,
                                atol=1e-9)                               # ends at zT
     # the seed mode of the same plan is one ballistic step over the whole duration
-    seed = FakeContext(dict(ReferenceNode.PARAMETERS))
+    seed = FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'seed'})
     ReferenceNode(seed)
     seed.subs[STEP_PLAN.name](plan.to_record())
     seed.run_until(t0 + T)

@@ -27,7 +27,8 @@ def test_experiment_metrics_are_gait_sim_runs(tmp_path: Path,
     (row,) = json.loads((tmp_path / 'x.json').read_text())['rows']
     config = tmp_path / 'nojit.yaml'
     config.write_text('mpc:\n  ros__parameters:\n    mpc:\n      jit: false\n')
-    assert gait_sim(['run', '--mocap', str(trial), '--steps', '1', '--config', str(config),
+    assert gait_sim(['run', '--mocap', str(trial), '--steps', '1', '--phases', 'seed',
+                     '--config', str(config),
                      '--out', str(tmp_path / 'run'), '--no-progress']) == 0
     metrics = json.loads((tmp_path / 'run' / 'metrics.json').read_text())
     assert row['rms_deg'] == [metrics['rms_deg'][s] for s in SEGMENTS]   # identical

@@ -31,7 +31,7 @@ TIMING = {'solve_ms_p50', 'solve_ms_p99', 'solve_ms_max', 'deadline_misses'}
 
 
 def _without_timing(metrics: dict) -> dict:
-    out = {k: v for k, v in metrics.items() if k != 'realtime_factor'}
+    out = {k: v for k, v in metrics.items() if k not in ('realtime_factor', 'startup_wall_s')}
     out['mpc'] = {k: v for k, v in metrics['mpc'].items() if k not in TIMING}
     return out
 
@@ -47,7 +47,9 @@ def test_run_writes_bag_metrics_figures_and_report(default_run) -> None:
     out = default_run.out_dir
     assert (out / 'bag' / 'metadata.yaml').is_file()
     metrics = json.loads((out / 'metrics.json').read_text())
-    assert metrics['mode'] == 'predictive' and metrics['mocap'] == 'default gait'
+    # the default: predictive, each step in double support until toe off (issue 15)
+    assert metrics['mode'] == 'predictive, double-support'
+    assert metrics['phases'] == 'double-support' and metrics['mocap'] == 'default gait'
     assert set(metrics['rms_deg']) == set(SEGMENTS)
     assert len(metrics['steps']) == 2
     assert metrics['mpc']['solves'] > 100 and metrics['mpc']['failures'] == 0
@@ -81,7 +83,7 @@ def test_bag_has_every_contract_topic_at_its_rate(default_run) -> None:
     assert counts['/gait/step_plan'] == 2
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']
     assert meta['storage_identifier'] == 'mcap'
-    assert meta['custom_data']['mode'] == 'predictive'
+    assert meta['custom_data']['mode'] == 'predictive, double-support'
 
 
 def test_bag_decodes_with_mcap_ros2_and_has_the_rosbag2_record(default_run) -> None:
@@ -171,8 +173,11 @@ def test_sigint_midway_leaves_a_complete_bag(tmp_path) -> None:
 def test_tracking_mode_follows_the_capture_and_says_so(default_run, tmp_path) -> None:
     out = run_pipeline(RunRequest(out_dir=tmp_path / 'tracking', steps=2, mode='tracking'),
                        progress=False)
-    assert out.metrics['mode'] == 'tracking'
-    predictive = json.loads((default_run.out_dir / 'metrics.json').read_text())['rms_deg']
+    assert out.metrics['mode'] == 'tracking'    # (in the seed's phases, without --phases)
+    assert out.metrics['phases'] == 'seed'
+    seed = run_pipeline(RunRequest(out_dir=tmp_path / 'seed', steps=2, phases='seed'),
+                        progress=False)
+    predictive = seed.metrics['rms_deg']
     tracking = out.metrics['rms_deg']
     assert tracking != predictive
     # following the frames on every coordinate gets closer to them than boundary values alone
@@ -307,13 +312,13 @@ def test_bad_phases_is_one_line_and_exit_2(tmp_path) -> None:
                            'double'], capture_output=True, text=True, timeout=120)
     assert proc.returncode == 2
     assert proc.stderr.strip().splitlines() == [
-        "gait-sim: error: --phases 'double': expected one of seed, double-support"]
+        "gait-sim: error: --phases 'double': expected one of double-support, seed"]
     assert not (tmp_path / 'o').exists()
 
 
 @pytest.mark.parametrize('req, needle', [
     ({'phases': 'double-support', 'mode': 'tracking'}, 'predictive mode only'),
-    ({'overrides': {'plant': {'phases': 'double-support'}}}, 'disagree'),
+    ({'overrides': {'plant': {'phases': 'seed'}}}, 'disagree'),
     ({'overrides': {n: {'phases': 'double'} for n in ('mocap_playback', 'mpc', 'plant')}},
      "phases='double'"),
     ({'phases': 'double-support',

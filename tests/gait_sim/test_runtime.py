@@ -620,3 +620,39 @@ def test_real_playback_step_plans_reach_a_late_joiner() -> None:
     for got, sent in zip(plans, playback.plans, strict=True):
         assert np.array_equal(got.to_array(), sent.to_array())
     rt.close()
+
+
+def test_the_real_time_factor_counts_from_the_first_clock_tick() -> None:
+    """Getting ready (e.g. the MPC's presolves) is start-up, not walk: reported apart."""
+    from gait_contract.records import ClockRecord
+    from gait_contract.topics import CLOCK
+
+    clock = FakeClock()
+
+    class Driver:
+        NAME = 'driver'
+        PARAMETERS: dict[str, Any] = {}
+
+        def __init__(self, ctx: Any) -> None:
+            self.pub = ctx.create_publisher(CLOCK)
+            self.t: float | None = None
+            ctx.create_wall_timer(0.01, self.tick)
+
+        def tick(self) -> None:
+            if self.t is None:
+                clock.t += 0.5                  # half a second of wall time to get ready
+                self.t = 0.0
+            else:
+                clock.t += 0.002                # then 2 ms of wall time per 10 ms tick
+                self.t += 0.01
+            self.pub.publish(ClockRecord(round(self.t, 9)))
+
+        def close(self) -> None:
+            pass
+
+    rt = LocalRuntime(clock=clock)
+    rt.add_node(Driver)
+    stats = rt.run(0.1)
+    assert stats.startup_wall_s == pytest.approx(0.5)
+    assert stats.wall_time_s == pytest.approx(0.5 + 10 * 0.002)
+    assert stats.realtime_factor == pytest.approx(0.1 / 0.02)     # 5, not 0.1 / 0.52

@@ -223,7 +223,8 @@ def test_the_recorders_shutdown_request_ends_a_run_after_the_last_step(tmp_path:
     meta = bag_metadata(tmp_path / 'bag')
     assert {k: meta[k] for k in ('mode', 'phases', 'timing', 'mocap', 'steps',
                                  'parameter_set', 'rate_hz', 'subject')} == {
-        'mode': 'predictive', 'phases': 'seed', 'timing': 'lockstep', 'mocap': 'default gait',
+        'mode': 'predictive, double-support', 'phases': 'double-support', 'timing': 'lockstep',
+        'mocap': 'default gait',
         'steps': '1', 'parameter_set': 'de_leva', 'rate_hz': '100.0',
         'subject': '{"height_m": 1.78, "mass_kg": 70.0}'}
     assert meta['wall_clock_start_utc'].startswith('20')

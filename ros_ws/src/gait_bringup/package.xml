@@ -9,6 +9,7 @@
 
   <buildtool_depend>ament_python</buildtool_depend>
 
+  <exec_depend>gait_contract</exec_depend>
   <exec_depend>gait_mocap</exec_depend>
   <exec_depend>gait_reference</exec_depend>
   <exec_depend>gait_mpc</exec_depend>

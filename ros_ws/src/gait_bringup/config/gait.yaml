@@ -12,7 +12,7 @@ mocap_playback:
     rate_hz: 0.0
     unit: ''
     publish_markers: true
-    phases: seed
+    phases: double-support
     double_support:
       landing: braced
     subject:
@@ -35,7 +35,7 @@ reference:
       thigh_length_m: 0.0
       shin_length_m: 0.0
     rate_hz: 100.0
-    phases: seed
+    phases: double-support
     mpc:
       double_support:
         toe_off_lead_s: 0.06
@@ -60,6 +60,7 @@ mpc:
       max_iter: 100
       tol: 0.0001
       deadline_s: 0.0
+      solve_budget_s: 0.0
       warm_start: primal
       presolve: true
       warm_mu_init: 0.001
@@ -108,7 +109,7 @@ mpc:
         clearance_m: 0.115
         toe_off_lead_s: 0.06
     mode: predictive
-    phases: seed
+    phases: double-support
     double_support:
       reference: fd
     timing: lockstep
@@ -133,7 +134,7 @@ plant:
       fall:
         max_segment_angle_rad: 2.0
         min_hip_height_fraction: 0.5
-    phases: seed
+    phases: double-support
     mpc:
       double_support:
         toe_off_lead_s: 0.06

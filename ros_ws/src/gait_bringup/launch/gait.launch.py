@@ -36,6 +36,7 @@ from launch.events import Shutdown
 from launch.substitutions import LaunchConfiguration
 from launch_ros.actions import Node
 
+from gait_contract.schedule import phases_for_mode
 from gait_mocap.playback import subject_parameters
 
 NODES = (
@@ -62,8 +63,9 @@ ARGUMENTS = {
                    "the recorder's rosbag2 directory (must not exist); empty: the YAML's"),
     'mode': ('', 'mode', ('mpc',), "predictive or tracking; empty: the YAML's"),
     'phases': ('', 'phases', ('mocap_playback', 'reference', 'mpc', 'plant'),
-               'seed (single support only, the seed\'s model) or double-support (each step '
-               'starts in double support until toe off); empty: the YAML\'s (seed)'),
+               'double-support (each step starts in double support until toe off) or seed '
+               '(single support only, the seed\'s model); empty: the YAML\'s '
+               '(double-support; seed with mode:=tracking)'),
     'timing': ('', 'timing', ('mpc', 'plant'),
                'lockstep (sim time, the plant waits for each command: the walk of '
                '`gait-sim run`) or realtime (wall-clock ticks, nobody waits); empty: the '
@@ -74,6 +76,8 @@ ARGUMENTS = {
 def _nodes(context, *_args, **_kwargs):
     params_file = LaunchConfiguration('params_file').perform(context)
     values = {arg: LaunchConfiguration(arg).perform(context) for arg in ARGUMENTS}
+    # tracking runs in the seed's phases unless phases:= says otherwise (as gait-sim run)
+    values['phases'] = phases_for_mode(values['mode'], values['phases'] or None) or ''
     # With a capture, the subject's height and segment lengths come from its skeleton, for
     # every node with a model, exactly as `gait-sim run --mocap` does.
     subject = subject_parameters(values['mocap_file']) if values['mocap_file'] else {}

@@ -25,6 +25,7 @@ __all__ = [
     'SEED_PHASES',
     'active_plan',
     'check_phases',
+    'phases_for_mode',
     'run_mode_label',
     'end_tick',
     'quantise_plan',
@@ -38,8 +39,20 @@ SEED_PHASES = 'seed'
 DOUBLE_SUPPORT = 'double-support'
 """Each step is double support (both feet loaded) from its heel strike to ``t_toe_off``,
 then single support (issue 7; ``docs/double_support.md``)."""
-PHASES: tuple[str, ...] = (SEED_PHASES, DOUBLE_SUPPORT)
-"""Values of the ``phases`` parameter; the first is the default."""
+PHASES: tuple[str, ...] = (DOUBLE_SUPPORT, SEED_PHASES)
+"""Values of the ``phases`` parameter; the first is the default (double support: the
+accurate walk, real time with its real-time iteration, issue 15)."""
+
+
+def phases_for_mode(mode: str, phases: str | None) -> str | None:
+    """The phase mode a run of ``mode`` uses when ``phases`` is not given.
+
+    Tracking runs in the seed's phases (the double-support MPC has no tracking mode); a
+    predictive run keeps ``None`` (the configuration's, ``PHASES[0]`` by default).
+    """
+    if phases is None and mode == 'tracking':
+        return SEED_PHASES
+    return phases
 
 
 def check_phases(value: object, key: str = 'phases') -> str:

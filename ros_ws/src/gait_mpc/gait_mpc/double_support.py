@@ -37,10 +37,8 @@ of the plans' boundary rates in this mode. Measurements: ``docs/double_support.m
 
 from __future__ import annotations
 
-import contextlib
 import dataclasses
 import math
-import tempfile
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -88,11 +86,13 @@ from gait_mpc.ocp import (
     RATE_SCALE,
     EndpointOcp,
     actuated_map,
+    compiled_nlp,
+    condensed_decision,
     integrate_accelerations,
     structured_inverse_dynamics,
 )
 from gait_mpc.settings import MpcSettings
-from gait_mpc.targets import terminal_target
+from gait_mpc.targets import nominal_start_state, terminal_target
 
 __all__ = [
     'LANDINGS',
@@ -120,6 +120,28 @@ _IPOPT_ACCEPTABLE = {'Solved_To_Acceptable_Level', 'Maximum_Iterations_Exceeded'
                      'Maximum_CpuTime_Exceeded', 'Maximum_WallTime_Exceeded',
                      'Search_Direction_Becomes_Too_Small'}
 _FEASIBILITY_TOL = 1e-4
+RTI_ACCEPTABLE_VIOLATION = 1e-2
+"""A real-time iteration still violating a constraint by at most this much (solver units:
+rad, m, m/s, forces over ``LAM_SCALE``; torques: ``RTI_ACCEPTABLE_TORQUE``) after
+``rti_max_steps`` steps is used (status ``ACCEPTABLE``) if the torques it applies now are
+within their bounds; more, or those out of bounds: IPOPT (lockstep) or the iterate as it is
+(realtime). Measured: such iterates come after a heel strike, with a future interval's ankle
+torque over its bound, and converge over the next control steps."""
+FORCE_TOL_N = 5.0
+"""A real-time iterate may leave a ground-reaction row (compression, friction cone) violated
+by this much (N, under 1 % of body weight; ``_FEASIBILITY_TOL`` on the scaled rows is 0.03 N).
+Measured on 08_03: without it 63 % of the control steps took a second Gauss-Newton step
+for 0.1-2 N at the stance ankle's friction cone at the end of the horizon."""
+FALLBACK_STREAK = 1
+"""After this many failed IPOPT solves in a row (in control steps), the real-time iteration
+runs alone (from the cold guess when there is no plan; a failed one holds the last plan)
+until one succeeds again: a controller that cannot follow the walk no longer pays a full
+solve on every control step (issue 15: an infeasible setting still runs in real time, every
+failure counted)."""
+PRESOLVE_BUDGET_S = 1.0
+"""Wall-clock limit of a presolve (s; ``prepare``, before the walk)."""
+RTI_ACCEPTABLE_TORQUE = 5e-2
+"""The same for torque rows, in units of each torque's half range (``torque_scale``)."""
 
 
 STANCE_DELAY: float = 0.2
@@ -531,6 +553,7 @@ class PhaseOcp:
 
         cost = 0
         g: list[ca.SX] = []
+        res: list[ca.SX] = []
         kinds: list[str] = []
         torques = []
         forces = []
@@ -568,9 +591,16 @@ class PhaseOcp:
             cost += w_rate * rate_scale[k] * ca.sumsqr(w - wp)
             cost += w_reg * (1 - dk) * ca.sumsqr(u[_NZ:])
             cost += w_tr * hk * ca.sumsqr(mask * (x1[:_NZ] - ref[:, k]))
+            res += [ca.sqrt(w_eff * hk) * w, ca.sqrt(w_rate * rate_scale[k]) * (w - wp),
+                    ca.sqrt(w_reg * (1 - dk)) * u[_NZ:],
+                    ca.sqrt(w_tr * hk) * mask * (x1[:_NZ] - ref[:, k])]
         xN = state(n)
         zN, dzN = xN[:_NZ], RATE_SCALE * xN[_NZ:2 * _NZ]
         cost += w_tz * ca.sumsqr(zN - zT) + w_tdz * ca.sumsqr(dzN - dzT)
+        res += [ca.sqrt(w_tz) * (zN - zT), ca.sqrt(w_tdz) * (dzN - dzT)]
+        self._residual = ca.vertcat(*res)
+        """Least-squares residual: ``cost = |r|^2`` (the real-time iteration's Gauss-Newton
+        Hessian ``J' J``)."""
         self._kinds = np.array(kinds)
         self.n_g = int(sum(int(gi.shape[0]) for gi in g))
         self._nlp = {'x': v, 'p': p, 'f': cost, 'g': ca.vertcat(*g)}
@@ -579,23 +609,38 @@ class PhaseOcp:
         self.f_g = ca.Function('g', [v, p], [self._nlp['g']])
         self.solver = self._make_solver(False)
         self.warm_solver = self._make_solver(True) if settings.solver == 'ipopt' else self.solver
+        self.presolver = self._make_solver(False, presolve=True)
+        """``solver`` with ``PRESOLVE_BUDGET_S`` (``DoubleSupportMpc.prepare``)."""
 
-    def _make_solver(self, warm: bool) -> ca.Function:
-        if not self.settings.jit:
-            return self._build_solver(warm)
-        # CasADi's JIT writes its C sources into the working directory: build in a private
-        # one, so the user's directory stays clean and parallel workers never collide.
-        with tempfile.TemporaryDirectory(prefix='gait_mpc_ds_') as tmp, contextlib.chdir(tmp):
-            return self._build_solver(warm)
+    def condensed(self, u: ca.SX, p: ca.SX) -> ca.SX:
+        """The decision vector from the scaled controls of the intervals.
 
-    def _build_solver(self, warm: bool) -> ca.Function:
+        ``u_k = [a_k / ACC_SCALE, lam_k / LAM_SCALE, P2_k / s]`` (``condensed_decision``).
+        """
+        lay = self.layout
+        n = lay.knots
+        o = 20 + 3 * n
+        return condensed_decision(u, p, nu=lay.NUS, h=[p[20 + k] for k in range(n)],
+                                  w_prev=p[o:o + N_INPUTS], scale=ca.DM(self.torque_scale),
+                                  f_torques=self.f_torques)
+
+    def _make_solver(self, warm: bool, presolve: bool = False) -> ca.Function:
+        """The NLP solver, with ``jit`` on functions compiled once and cached on disk.
+
+        (``gait_mpc.ocp.compiled_nlp``: the subject's constants are in the source, so one
+        library per subject, foot and horizon.)
+        """
+        plugin, opts = self._solver_options(warm, presolve)
+        if self.settings.jit:
+            library = compiled_nlp(self._nlp, plugin, opts, 'phases')
+            if library is not None:
+                return ca.nlpsol('phase_mpc', plugin, str(library), opts)
+        return ca.nlpsol('phase_mpc', plugin, self._nlp, {**opts, 'expand': True})
+
+    def _solver_options(self, warm: bool, presolve: bool = False
+                        ) -> tuple[str, dict[str, Any]]:
         s = self.settings
-        common: dict[str, Any] = {'expand': True, 'print_time': False}
-        if s.jit:   # (the private build directory is removed as a whole: CasADi must not
-            # try to delete its files again when the solver is destroyed, which only warns)
-            common.update({'jit': True, 'compiler': 'shell', 'jit_cleanup': False,
-                           'jit_options': {'flags': ['-O1'], 'verbose': False,
-                                           'cleanup': False}})
+        common: dict[str, Any] = {'print_time': False}
         if s.solver == 'sqp_rti':
             opts = dict(common)
             opts.update({'qpsol': 'qrqp', 'max_iter': 1, 'print_header': False,
@@ -603,20 +648,21 @@ class PhaseOcp:
                          'error_on_fail': False, 'convexify_strategy': 'regularize',
                          'qpsol_options': {'print_iter': False, 'print_header': False,
                                            'error_on_fail': False}})
-            return ca.nlpsol('phase_mpc', 'sqpmethod', self._nlp, opts)
+            return 'sqpmethod', opts
         opts = dict(common)
         opts['ipopt'] = {
             'print_level': 0, 'sb': 'yes', 'linear_solver': 'mumps', 'tol': s.tol,
             'acceptable_tol': max(10 * s.tol, 1e-4), 'acceptable_iter': 5,
             'max_iter': s.max_iter, 'mu_strategy': 'adaptive',
             'nlp_scaling_method': 'gradient-based', 'bound_relax_factor': 1e-9,
+            'max_wall_time': PRESOLVE_BUDGET_S if presolve else s.solve_budget,
         }
         if warm:
             opts['ipopt'].update({
                 'warm_start_init_point': 'yes', 'mu_init': s.warm_mu_init,
                 'warm_start_bound_push': 1e-6, 'warm_start_slack_bound_push': 1e-6,
                 'warm_start_mult_bound_push': 1e-6, 'mu_strategy': 'monotone'})
-        return ca.nlpsol('phase_mpc', 'ipopt', self._nlp, opts)
+        return 'ipopt', opts
 
     def bounds(self, *, delta: NDArray, h: NDArray, knee: tuple[float, float],
                hip: tuple[float, float], ankle_low: NDArray) -> tuple[NDArray, NDArray]:
@@ -667,8 +713,12 @@ class DoubleSupportMpc:
 
     Args:
         model: a ``gait_model.BipedModel``.
-        settings: ``MpcSettings`` (weights, bounds, knots, solver: ipopt or sqp_rti;
-            ``fatrop`` is replaced by ipopt).
+        settings: ``MpcSettings`` (weights, bounds, knots, solver). ``rti`` (the default):
+            a real-time iteration (``gait_mpc.rti.RtiSolver`` on ``PhaseOcp``'s condensed
+            problem, up to ``rti_max_steps`` Gauss-Newton steps from the previous solution
+            shifted in time), with IPOPT for each step's presolve (``prepare``), for a step
+            without one and as the fallback; ``ipopt``: IPOPT every control step; ``fatrop``
+            is replaced by ipopt; ``sqp_rti``: CasADi's sqpmethod, one iteration.
         ds_settings: friction, heel tolerance, foot geometry.
         ds: an already built double-support model (default: from ``ds_settings``).
         reference: optional trajectory (``gait_mpc.endpoint_mpc.ReferenceFn``) tracked with
@@ -686,15 +736,35 @@ class DoubleSupportMpc:
                  | None = None) -> None:
         self.model = model
         self.reference = reference
-        if settings.solver in ('fatrop', 'rti'):
-            # FATROP (also the fallback of 'rti') fixes which rows are equalities when it is
-            # built; here the toe rows are equalities in double support and free in single
-            # support, so IPOPT is used.
+        if settings.solver == 'fatrop':
+            # FATROP fixes which rows are equalities when it is built; here the toe rows are
+            # equalities in double support and free in single support, so IPOPT is used.
             settings = settings.replace(solver='ipopt')
         self.settings = settings
         self.ds_settings = ds_settings or DoubleSupportSettings()
         self.ds = ds or build_double_support(model, self.ds_settings.foot(model.params.height_m))
-        self.ocp = PhaseOcp(self.ds, settings, self.ds_settings)
+        full = settings.replace(solver='ipopt') if settings.solver == 'rti' else settings
+        self.ocp = PhaseOcp(self.ds, full, self.ds_settings)
+        self._rti: Any = None
+        if settings.solver == 'rti':
+            from gait_mpc.rti import RtiSolver
+            self._rti = RtiSolver(self.ocp, jit=settings.jit)
+        forces = np.isin(self.ocp._kinds, ('force', 'stance_force'))
+        self._rti_tolerance = np.where(forces, FORCE_TOL_N / LAM_SCALE, _FEASIBILITY_TOL)
+        """Per constraint row: how far a real-time iteration may violate it (solver units):
+        ``_FEASIBILITY_TOL``, forces ``FORCE_TOL_N``."""
+        self.rti_fallbacks = 0
+        """Real-time iterations whose result failed the check."""
+        self.rti_unconverged = 0
+        """Real-time iterations used although a constraint was still violated by more than
+        1e-4 (at most ``RTI_ACCEPTABLE_VIOLATION``; the applied torques within bounds)."""
+        self.rti_fallback = True
+        """Run IPOPT when a real-time iteration fails its check (default). Off (``timing:
+        realtime``): a finite iterate is used as it is (``ACCEPTABLE``), one that is not holds
+        the last plan: no control step waits for a full solve."""
+        self._nominal: dict[int, dict[str, Any]] = {}
+        self._fallback_streak = 0
+        self._presolving = False
         self._f_sw = model.f_swing_ankle
         self.solves = 0
         self.failures = 0
@@ -702,7 +772,9 @@ class DoubleSupportMpc:
         self.reset()
 
     def reset(self) -> None:
-        """Forget warm start, previous torque and step."""
+        """Forget warm start, presolves, previous torque and step (a new walk)."""
+        self._nominal = {}
+        self._fallback_streak = 0
         self._prev: dict[str, Any] | None = None
         self._w_prev: NDArray[np.float64] | None = None
         self._stance: Stance | None = None
@@ -715,11 +787,40 @@ class DoubleSupportMpc:
                 Stance(plan.stance) != self._stance:
             tau = torques_from_inputs(self._w_prev, self._stance)
             self._w_prev = inputs_from_torques(tau, plan.stance)
-        self._prev = None
+        self._prev = self._nominal.get(plan.index)
         self._step = plan.index
         self._stance = Stance(plan.stance)
         self._x_start = x.copy()
         self.toe = self.ds.toe_point(x[:_NZ])
+
+    def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
+        """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
+
+        As ``EndpointMpc.prepare``: with it the step's first control step is a real-time
+        iteration from this solution instead of a cold IPOPT solve. Uses only the plan (and
+        the toe point of ``x_start``); does not count as a solve.
+        """
+        saved = (self._prev, self._w_prev, self._stance, self._step, self._x_start,
+                 self.toe, self.solves, self.failures, self.deadline_misses,
+                 self.rti_fallbacks, self.rti_unconverged, self._fallback_streak)
+        self._prev, self._w_prev, self._stance, self._step = None, None, None, None
+        self._fallback_streak = 0
+        nominal = self._nominal.pop(plan.index, None)
+        self._presolving = True
+        try:
+            result = self.solve(plan.t_start_s, x_start, plan)
+            if not result.held and self._prev is not None:
+                self._nominal[plan.index] = self._prev
+            elif nominal is not None:
+                self._nominal[plan.index] = nominal
+        finally:
+            self._presolving = False
+            (self._prev, self._w_prev, self._stance, self._step, self._x_start, self.toe,
+             self.solves, self.failures, self.deadline_misses, self.rti_fallbacks,
+             self.rti_unconverged, self._fallback_streak) = saved
+        if result.held:   # IPOPT cannot solve this step: the walk starts without fallbacks
+            self._fallback_streak = max(self._fallback_streak, FALLBACK_STREAK)
+        return result
 
     def solve(self, t_s: float, x: NDArray[np.float64], plan: StepPlan) -> SolveResult:
         """One control step from the measured state ``x`` (10,) to the end of ``plan``.
@@ -768,35 +869,72 @@ class DoubleSupportMpc:
         lbg, ubg = ocp.bounds(delta=delta, h=h, knee=self._range(x, plan)[0],
                               hip=self._range(x, plan)[1],
                               ankle_low=self._ankle_low(t_s, tau, delta, x, plan))
-        lbx, ubx = ocp.var_bounds(x, w_prev)
-        x_init, lam_g, lam_x = self._initial_guess(t_s, tau, h, delta, x, plan)
-        args: dict[str, Any] = {'x0': x_init, 'p': p, 'lbg': lbg, 'ubg': ubg, 'lbx': lbx,
-                                'ubx': ubx}
-        if lam_g is not None:
-            args['lam_g0'] = lam_g
-            args['lam_x0'] = lam_x
-        solver = ocp.warm_solver if lam_g is not None else ocp.solver
-        try:
-            sol = solver(**args)
-            stats = solver.stats()
-            ok = True
-        except RuntimeError:
-            sol, stats, ok = None, {'return_status': 'exception'}, False
         self.solves += 1
-        status_text = str(stats.get('return_status', ''))
-        iterations = int(stats.get('iter_count', 0))
-        v, violation, finite = solution_quality(sol if ok else None, lbg, ubg)
-        success = finite and (bool(stats.get('success', False)) or status_text in _IPOPT_OK)
-        usable = finite and violation <= _FEASIBILITY_TOL and (
-            success or status_text in _IPOPT_ACCEPTABLE or s.solver == 'sqp_rti')
-        if not usable or v is None or sol is None:
+        sol: dict[str, Any] | None = None
+        torques: NDArray[np.float64] | None = None
+        iterations = 0
+        status_text = ''
+        success = False
+        # A real-time iteration on every control step with a plan to start from (the
+        # previous solution or the step's presolve); IPOPT without one or as the fallback.
+        # After FALLBACK_STREAK failed IPOPT solves in a row: real-time iterations only (from
+        # the cold guess when there is no plan), until one succeeds.
+        breaker = self._rti is not None and self._fallback_streak >= FALLBACK_STREAK
+        use_rti = self._rti is not None and s.warm_start != 'none' and (
+            self._prev is not None or breaker)
+        if use_rti:
+            controls = (self._shifted_controls(t_s, tau, h) if self._prev is not None else
+                        self._cold_controls(tau, h, delta, x, plan))
+            sol, torques, iterations, status_text = self._solve_rti(
+                controls, p, lbg, ubg, max_steps=1 if breaker else s.rti_max_steps)
+            success = status_text == 'RTI'
+        fallback = self.rti_fallback and not breaker
+        if sol is None and (fallback or not use_rti):
+            lbx, ubx = ocp.var_bounds(x, w_prev)
+            if use_rti:
+                x_init, lam_g, lam_x = self._rollout(*controls, h, x), None, None
+            else:
+                x_init, lam_g, lam_x = self._initial_guess(t_s, tau, h, delta, x, plan)
+            args: dict[str, Any] = {'x0': x_init, 'p': p, 'lbg': lbg, 'ubg': ubg,
+                                    'lbx': lbx, 'ubx': ubx}
+            if lam_g is not None:
+                args['lam_g0'] = lam_g
+                args['lam_x0'] = lam_x
+            solver = (ocp.presolver if self._presolving else
+                      ocp.warm_solver if lam_g is not None else ocp.solver)
+            try:
+                sol = solver(**args)
+                stats = solver.stats()
+            except RuntimeError:
+                sol, stats = None, {'return_status': 'exception'}
+            status_text = str(stats.get('return_status', ''))
+            iterations += int(stats.get('iter_count', 0))
+            success = bool(stats.get('success', False)) or status_text in _IPOPT_OK
+            torques = None
+            ran_ipopt = True
+        else:
+            ran_ipopt = False
+        if torques is not None and sol is not None:   # a checked real-time iteration
+            v, violation, finite = sol['x'], sol['violation'], True
+        else:
+            v, violation, finite = solution_quality(sol, lbg, ubg)
+        success = finite and success
+        unchecked = status_text in ('RTI_UNCHECKED', 'RTI_UNCONVERGED')
+        usable = finite and (violation <= _FEASIBILITY_TOL or unchecked) and (
+            success or status_text in _IPOPT_ACCEPTABLE or s.solver == 'sqp_rti' or unchecked)
+        ok = usable and v is not None and sol is not None
+        if ran_ipopt or status_text == 'RTI':
+            self._fallback_streak = 0 if ok else self._fallback_streak + 1
+        if not ok:
             self.failures += 1
             return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining, SolveStatus.FAILED,
                               iterations=iterations, status_text=status_text,
                               violation=violation)
         blocks = ocp.layout.unpack(v, ocp.torque_scale)
-        torques = np.array(ocp.f_torques(v, p))
-        w6 = torques[0].copy()
+        if torques is None:
+            torques = np.array(ocp.f_torques(v, p))
+        # the command within the torque bounds (a solution meets them to its tolerance)
+        w6 = np.clip(torques[0], ocp.torque_lo, ocp.torque_hi)
         self._prev = {'t': t_s, 'tau': tau.copy(), 'v': v.copy(), 'torques': torques,
                       'delta': delta.copy(), 'lam_g': np.array(sol['lam_g']).reshape(-1),
                       'lam_x': np.array(sol['lam_x']).reshape(-1)}
@@ -867,24 +1005,85 @@ class DoubleSupportMpc:
         low[0] = min(low[0], y_now - s.ground_tolerance_m)
         return low
 
+    def _shifted_controls(self, t_s: float, tau: NDArray, h: NDArray
+                          ) -> tuple[NDArray, NDArray, NDArray]:
+        """The previous plan sampled mid-interval on the new knots.
+
+        Returns ``(a (N, 5) rad/s^2, lam (N,) N, P2 (N,) N·m)``.
+        """
+        prev = self._prev
+        assert prev is not None
+        n = len(h)
+        t_mid = t_s + np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
+        blocks = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
+        t_knots = prev['t'] + np.concatenate([[0.0], prev['tau']])
+        idx = np.clip(np.searchsorted(t_knots, t_mid, side='right') - 1, 0, n - 1)
+        return blocks['a'][idx], blocks['lam'][idx], blocks['P2'][idx]
+
+    def _solve_rti(self, controls: tuple[NDArray, NDArray, NDArray], p: NDArray,
+                   lbg: NDArray, ubg: NDArray, max_steps: int
+                   ) -> tuple[dict[str, Any] | None, NDArray | None, int, str]:
+        """Real-time iteration from ``controls``, ``max_steps`` Gauss-Newton steps at most.
+
+        Returns ``(solution like nlpsol's or None, torques (N, 6), steps, status)``: status
+        ``RTI`` (checked), ``RTI_UNCONVERGED`` (nearly feasible, the applied torques within
+        bounds: used), ``RTI_UNCHECKED`` (the check failed, no fallback: used as it is)
+        or ``None`` with ``RTI_FALLBACK`` / ``RTI_EXCEPTION`` (the caller runs IPOPT).
+        """
+        a, lam, P2 = controls
+        u0 = np.column_stack([a / ACC_SCALE, lam / LAM_SCALE,
+                              P2 / self.ocp.torque_scale[5]]).reshape(-1)
+        tol = self._rti_tolerance
+        try:
+            res = self._rti.solve(u0, p, lbg, ubg, max_steps=max_steps, tol=tol)
+        except RuntimeError:
+            self.rti_fallbacks += 1
+            return None, None, 0, 'RTI_EXCEPTION'
+        excess = np.maximum(lbg - res.g, res.g - ubg)
+        sol = {'x': res.x, 'g': res.g, 'f': res.f, 'lam_g': res.lam_g,
+               'lam_x': np.zeros(res.x.size),
+               'violation': float(np.max(np.maximum(excess - tol, 0.0), initial=0.0))}
+        if res.finite and res.qp_ok and np.all(excess <= tol):
+            return sol, res.torques, res.steps, 'RTI'
+        tolerance = np.where(self.ocp._kinds == 'torque', RTI_ACCEPTABLE_TORQUE,
+                             RTI_ACCEPTABLE_VIOLATION)
+        if res.finite and res.qp_ok and np.all(excess <= np.maximum(tolerance, tol)):
+            # not converged yet, but the command it applies is within the torque bounds and
+            # the rest of the plan is nearly feasible: the next control steps go on
+            # iterating (the real-time iteration's premise), no full solve
+            slack = _FEASIBILITY_TOL * self.ocp.torque_scale   # (as a converged iterate's)
+            w0 = res.torques[0]
+            if np.all(w0 >= self.ocp.torque_lo - slack) and \
+                    np.all(w0 <= self.ocp.torque_hi + slack):
+                self.rti_unconverged += 1
+                return sol, res.torques, res.steps, 'RTI_UNCONVERGED'
+        self.rti_fallbacks += 1
+        if not self.rti_fallback and res.finite and res.qp_ok:
+            return sol, res.torques, res.steps, 'RTI_UNCHECKED'
+        return None, None, res.steps, 'RTI_FALLBACK'
+
     def _initial_guess(self, t_s: float, tau: NDArray, h: NDArray, delta: NDArray,
                        x: NDArray, plan: StepPlan
                        ) -> tuple[NDArray, NDArray | None, NDArray | None]:
         prev = self._prev
-        n = len(h)
-        t_mid = t_s + np.concatenate([[0.0], tau[:-1]]) + 0.5 * h
         mode = self.settings.warm_start
         if mode != 'none' and prev is not None:
-            blocks = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
-            t_knots = prev['t'] + np.concatenate([[0.0], prev['tau']])
-            idx = np.clip(np.searchsorted(t_knots, t_mid, side='right') - 1, 0, n - 1)
-            v = self._rollout(blocks['a'][idx], blocks['lam'][idx], blocks['P2'][idx], h, x)
-            if mode == 'primal_dual':
+            v = self._rollout(*self._shifted_controls(t_s, tau, h), h, x)
+            if mode == 'primal_dual' and self._rti is None:
                 return v, prev['lam_g'], prev['lam_x']
             return v, None, None
+        return self._rollout(*self._cold_controls(tau, h, delta, x, plan), h, x), None, None
+
+    def _cold_controls(self, tau: NDArray, h: NDArray, delta: NDArray, x: NDArray,
+                       plan: StepPlan) -> tuple[NDArray, NDArray, NDArray]:
+        """A first guess without a previous plan.
+
+        The cubic Hermite's accelerations to the end state, a third of the body weight on the
+        toe in double support, no ``P2``.
+        """
         a = hermite_accelerations(x, plan.zT, plan.dzT, tau, h)
         lam0 = np.where(np.asarray(delta) > 0.5, 0.3 * self.model.params.M * 9.81, 0.0)
-        return self._rollout(a, lam0, np.zeros(n), h, x), None, None
+        return a, lam0, np.zeros(len(h))
 
     def _rollout(self, a: NDArray, lam: NDArray, P2: NDArray, h: NDArray,
                  x: NDArray) -> NDArray[np.float64]:
@@ -1010,6 +1209,11 @@ def simulate_phases(
                                foot=mpc.ds.foot,
                                toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
     plant.reset(qplans[0])
+    targets = [phase_target(p, qplans[i + 1] if i + 1 < len(qplans) else None,
+                            mpc.ds_settings.target) for i, p in enumerate(qplans)]
+    if mpc_settings.presolve:   # as the MPC node does when the plans arrive
+        for i, target in enumerate(targets):
+            mpc.prepare(target, nominal_start_state(target, targets[i - 1] if i else None))
     times, stances, states, torques, efforts, phases = [], [], [], [], [], []
     results: list[SolveResult] = []
     ends: list[StepEnd] = []
@@ -1021,8 +1225,7 @@ def simulate_phases(
                              f'{previous_end}: steps must be contiguous')
         if i > 0:
             plant.change_stance(plan.stance, plan)
-        nxt = qplans[i + 1] if i + 1 < len(qplans) else None
-        target = phase_target(plan, nxt, mpc.ds_settings.target)
+        target = targets[i]
         for k in range(k0, k1):
             t = k * dt
             times.append(t)

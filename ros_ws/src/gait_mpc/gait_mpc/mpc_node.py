@@ -33,14 +33,14 @@ frames (clearly not predictive), received from the playback on ``/mocap/capture_
 which only a tracking MPC subscribes; ``mode='predictive'`` (default) uses only
 the plans' boundary values, durations and the subject's anthropometrics.
 
-``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) solves with
-``EndpointMpc`` (single support, stance ankle pinned); ``'double-support'`` with
+``phases`` (``gait_contract.schedule.PHASES``): ``'double-support'`` (default) solves with
 ``gait_mpc.double_support.DoubleSupportMpc`` (double support until the plan's
-``t_toe_off_s``, then single support; IPOPT; its ``mpc.double_support.*`` and foot
-parameters), aiming at ``phase_target`` end rates, exactly as ``simulate_phases`` does. The
-torque command then carries the trailing ankle torque in double support. Double support has
-no tracking mode (``ConfigError``) and no presolve. Its optional reference (tracked with
-``mpc.double_support.tracking_weight`` on ``tracking_coordinates``) is
+``t_toe_off_s``, then single support; a real-time iteration with IPOPT presolves; its
+``mpc.double_support.*`` and foot parameters), aiming at ``phase_target`` end rates, exactly
+as ``simulate_phases`` does; the torque command then carries the trailing ankle torque in
+double support. ``'seed'`` solves with ``EndpointMpc`` (single support, stance ankle pinned,
+the thesis' model). Double support has no tracking mode (``ConfigError``). Its optional
+reference (tracked with ``mpc.double_support.tracking_weight`` on ``tracking_coordinates``) is
 ``gait_mpc.double_support.boundary_reference`` of ``double_support.reference``: ``'fd'``
 (default) the capture's boundary states with its finite-difference rates at the heel strikes
 (received on ``/gait/captured_boundaries`` from the playback: boundary values only,
@@ -220,7 +220,7 @@ class MpcNode:
         self.rate_hz = self.settings.rate_hz
         self.delay = (DelayCompensation(model, self.rate_hz, self.mpc)
                       if self.timing == REALTIME else None)
-        if self.delay is not None and isinstance(self.mpc, EndpointMpc):
+        if self.delay is not None:
             self.mpc.rti_fallback = False   # realtime: no control step waits for a full solve
         self._captured: dict[int, StepPlan] = {}
         self._capture: tuple[np.ndarray, np.ndarray] | None = None   # tracking: (t, angles)
@@ -375,8 +375,6 @@ class MpcNode:
 
     def _prepare_all(self) -> None:
         """Warm starts of every known step (``EndpointMpc.prepare``), once, off the clock."""
-        if not isinstance(self.mpc, EndpointMpc):
-            return
         previous = None
         for plan in self._qplans:
             target = self._target(plan)
@@ -420,7 +418,6 @@ class MpcNode:
         x = np.concatenate([coordinates_from_segments(theta, plan.stance),
                             coordinates_from_segments(omega, plan.stance)])
         if (self.settings.presolve and len(self._prepared) < len(self._qplans)
-                and isinstance(self.mpc, EndpointMpc)
                 and any(p.index not in self._prepared for p in self._qplans)):
             self._prepare_all()
         kc = command_tick(k, self.timing)

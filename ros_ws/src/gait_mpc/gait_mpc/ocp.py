@@ -80,6 +80,70 @@ def integrate_accelerations(x: NDArray, a: NDArray,
     return z, dz
 
 
+def condensed_decision(u: ca.SX, p: ca.SX, *, nu: int, h: list[Any], w_prev: ca.SX,
+                       scale: Any, f_torques: ca.Function) -> ca.SX:
+    """A stage-wise decision vector as a function of its controls ``u`` alone (condensing).
+
+    For the layouts ``x_k = [z_k, dz_k / RATE_SCALE, w_{k-1} / s]``, ``u_k`` (``nu`` values,
+    the first five ``a_k / ACC_SCALE``) of ``OcpLayout`` and the double-support layout: the
+    states follow from the measured state ``p[:10]`` by the exact double-integrator updates
+    (``integrate_accelerations``) over the interval lengths ``h`` (s, symbolic), the torque
+    state of knot ``k + 1`` is interval ``k``'s torque (``f_torques(v, p)``, which must not
+    depend on the torque states), that of knot 0 ``w_prev / scale``.
+    """
+    n = len(h)
+    z, dz = [p[:_NZ]], [p[_NZ:2 * _NZ]]
+    for k in range(n):
+        a = ACC_SCALE * u[nu * k:nu * k + _NZ]
+        z.append(z[k] + h[k] * dz[k] + 0.5 * h[k] ** 2 * a)
+        dz.append(dz[k] + h[k] * a)
+
+    def vector(w_states: list[Any]) -> ca.SX:
+        parts: list[Any] = []
+        for k in range(n):
+            parts += [z[k], dz[k] / RATE_SCALE, w_states[k], u[nu * k:nu * (k + 1)]]
+        return ca.vertcat(*parts, z[n], dz[n] / RATE_SCALE, w_states[n])
+
+    w0 = w_prev / scale
+    torques = f_torques(vector([w0] * (n + 1)), p)   # (N, n_torques) N·m
+    return vector([w0] + [torques[k, :].T / scale for k in range(n)])
+
+
+def compiled_nlp(nlp: dict[str, Any], plugin: str, opts: dict[str, Any],
+                 prefix: str) -> Path | None:
+    """The functions of ``nlp`` for ``plugin`` compiled to a shared library, cached on disk.
+
+    The directory is ``$GAIT_MPC_CACHE`` or ``~/.cache/gait_mpc``, the file
+    ``<prefix>_<hash of the generated C source>.so`` (``ca.nlpsol(name, plugin, path)`` loads
+    it). ``None`` when no C compiler works (the caller falls back to CasADi's virtual
+    machine).
+    """
+    cache = Path(os.environ.get('GAIT_MPC_CACHE', Path.home() / '.cache' / 'gait_mpc'))
+    try:
+        cache.mkdir(parents=True, exist_ok=True)
+        with tempfile.TemporaryDirectory(dir=cache) as tmp:
+            src = Path(tmp) / 'nlp.c'
+            probe = ca.nlpsol(prefix, plugin, nlp, {**opts, 'expand': True})
+            # CasADi writes into the working directory only: generate in our private
+            # temporary one, so concurrent processes (batch workers) never collide and
+            # the user's directory is never touched.
+            with contextlib.chdir(tmp):
+                probe.generate_dependencies('nlp.c', {'with_header': False})
+            digest = hashlib.sha256(src.read_bytes() + plugin.encode()
+                                    + ' '.join(CFLAGS).encode()).hexdigest()[:20]
+            library = cache / f'{prefix}_{digest}.so'
+            if library.exists():
+                return library
+            out = Path(tmp) / 'nlp.so'
+            cc = os.environ.get('CC', 'gcc')
+            subprocess.run([cc, *CFLAGS, str(src), '-o', str(out)],
+                           check=True, capture_output=True)
+            os.replace(out, library)
+            return library
+    except (OSError, subprocess.CalledProcessError, RuntimeError):
+        return None
+
+
 def _sx(f: ca.Function) -> ca.Function:
     return f.expand() if f.is_a('MXFunction') else f
 
@@ -370,10 +434,20 @@ class EndpointOcp:
         self.warm_solver = (self._make_solver(settings, warm=True)
                             if settings.solver in ('ipopt', 'fatrop', 'rti') else self.solver)
 
+    def condensed(self, u: ca.SX, p: ca.SX) -> ca.SX:
+        """The decision vector from the scaled accelerations ``u`` (``condensed_decision``)."""
+        lay = self.layout
+        n = lay.knots
+        scale = p[lay.n_p - N_CONSTS + 32:lay.n_p - N_CONSTS + 37]
+        sqrt_h = p[20:20 + n]
+        return condensed_decision(u, p, nu=lay.NUS, h=[sqrt_h[k] ** 2 for k in range(n)],
+                                  w_prev=p[20 + 2 * n:20 + 2 * n + N_ACTUATED], scale=scale,
+                                  f_torques=self.f_torques)
+
     def _make_solver(self, s: MpcSettings, warm: bool = False) -> ca.Function:
         plugin, opts = self._solver_options(s, warm)
         if s.jit:
-            library = self._compiled(plugin, opts)
+            library = compiled_nlp(self._nlp, plugin, opts, 'endpoint')
             if library is not None:
                 return ca.nlpsol('endpoint_mpc', plugin, str(library), opts)
         return ca.nlpsol('endpoint_mpc', plugin, self._nlp, {**opts, 'expand': True})
@@ -386,7 +460,7 @@ class EndpointOcp:
                 'tol': s.tol, 'acceptable_tol': max(10 * s.tol, 1e-4),
                 'acceptable_iter': 5, 'max_iter': s.max_iter,
                 'mu_strategy': 'adaptive', 'nlp_scaling_method': 'gradient-based',
-                'bound_relax_factor': 1e-9,
+                'bound_relax_factor': 1e-9, 'max_wall_time': s.solve_budget,
             }
             if warm:
                 ip.update({'warm_start_init_point': 'yes', 'mu_init': s.warm_mu_init,
@@ -405,37 +479,6 @@ class EndpointOcp:
             fat['mu_init'] = s.warm_mu_init
         return 'fatrop', {**common, 'structure_detection': 'auto', 'debug': False,
                           'equality': self.equality(), 'fatrop': fat}
-
-    def _compiled(self, plugin: str, opts: dict[str, Any]) -> Path | None:
-        """The NLP functions compiled to a shared library, cached on disk by source hash.
-
-        The directory is ``$GAIT_MPC_CACHE`` or ``~/.cache/gait_mpc``. ``None`` when no C
-        compiler works (the caller falls back to CasADi's virtual machine).
-        """
-        cache = Path(os.environ.get('GAIT_MPC_CACHE', Path.home() / '.cache' / 'gait_mpc'))
-        try:
-            cache.mkdir(parents=True, exist_ok=True)
-            with tempfile.TemporaryDirectory(dir=cache) as tmp:
-                src = Path(tmp) / 'nlp.c'
-                probe = ca.nlpsol('endpoint_mpc', plugin, self._nlp, {**opts, 'expand': True})
-                # CasADi writes into the working directory only: generate in our private
-                # temporary one, so concurrent processes (batch workers) never collide and
-                # the user's directory is never touched.
-                with contextlib.chdir(tmp):
-                    probe.generate_dependencies('nlp.c', {'with_header': False})
-                digest = hashlib.sha256(src.read_bytes() + plugin.encode()
-                                        + ' '.join(CFLAGS).encode()).hexdigest()[:20]
-                library = cache / f'endpoint_{digest}.so'
-                if library.exists():
-                    return library
-                out = Path(tmp) / 'nlp.so'
-                cc = os.environ.get('CC', 'gcc')
-                subprocess.run([cc, *CFLAGS, str(src), '-o', str(out)],
-                               check=True, capture_output=True)
-                os.replace(out, library)
-                return library
-        except (OSError, subprocess.CalledProcessError, RuntimeError):
-            return None
 
     def bounds(self, *, torque_lo: NDArray, torque_hi: NDArray, knee: tuple[float, float],
                hip: tuple[float, float], ground: NDArray,

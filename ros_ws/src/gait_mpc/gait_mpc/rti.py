@@ -34,13 +34,18 @@ import subprocess
 import tempfile
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
 
-from gait_mpc.ocp import ACC_SCALE, CFLAGS, N_CONSTS, RATE_SCALE, EndpointOcp
+from gait_mpc.ocp import CFLAGS
+from gait_plant.integrator import FastFunction
+
+if TYPE_CHECKING:
+    from gait_mpc.double_support import PhaseOcp
+    from gait_mpc.ocp import EndpointOcp
 
 __all__ = ['LEVENBERG', 'QP_SOLVERS', 'RtiResult', 'RtiSolver']
 
@@ -49,6 +54,12 @@ QP_SOLVERS: tuple[str, ...] = ('daqp', 'qpoases', 'proxqp')
 
 LEVENBERG = 1e-8
 """``eps`` added to the Gauss-Newton Hessian's diagonal (scaled accelerations)."""
+
+BACKTRACK: tuple[float, ...] = (0.5, 0.25, 0.125, 0.0625)
+"""Step fractions ``_backtrack`` tries, in order."""
+
+_ACTIVE_TOL = 1e-9
+"""Multipliers above this are active rows; the warm step's feasibility tolerance."""
 
 
 @dataclass(frozen=True)
@@ -86,14 +97,19 @@ class RtiSolver:
     """Gauss-Newton SQP steps on ``ocp``'s NLP in condensed form, a dense QP per step.
 
     Args:
-        ocp: the transcribed problem (its residual, constraints and layout are used).
+        ocp: the transcribed problem: its least-squares residual ``_residual``, constraint
+            rows ``f_g`` and their kinds (``'eq'``: the dynamics, eliminated), torques
+            ``f_torques``, layout and ``condensed(u, p)`` (the decision vector of its
+            controls, ``gait_mpc.ocp.condensed_decision``): ``EndpointOcp`` or the
+            double-support ``PhaseOcp``.
         qpsol: one of ``QP_SOLVERS``.
         jit: compile the Jacobians to C (cached in ``$GAIT_MPC_CACHE`` or
             ``~/.cache/gait_mpc``, about 15 s of CPU once); CasADi's virtual machine when
             no compiler works.
     """
 
-    def __init__(self, ocp: EndpointOcp, qpsol: str = 'daqp', *, jit: bool = True) -> None:
+    def __init__(self, ocp: EndpointOcp | PhaseOcp, qpsol: str = 'daqp', *,
+                 jit: bool = True) -> None:
         if qpsol not in QP_SOLVERS:
             raise ValueError(f'qpsol must be one of {QP_SOLVERS}, got {qpsol!r}')
         self.ocp = ocp
@@ -105,17 +121,19 @@ class RtiSolver:
         """Rows of ``EndpointOcp``'s constraints that stay in the QP (path constraints)."""
         u = ca.SX.sym('u', nu * n)
         p = ca.SX.sym('p', lay.n_p)
-        v = self._decision(u, p)
+        v = ocp.condensed(u, p)
         nlp_x, nlp_p = ocp._nlp['x'], ocp._nlp['p']
         res = ca.Function('residual', [nlp_x, nlp_p], [ocp._residual])(v, p)
         g = ocp.f_g(v, p)
         c = g[self.rows.tolist()]
         jac = ca.Function('rti_jacobians', [u, p],
                           [res, ca.jacobian(res, u), c, ca.jacobian(c, u)])
-        check = ca.Function('rti_check', [u, p], [v, g, ocp.f_torques(v, p), ca.sumsqr(res)])
+        torques = ocp.f_torques(v, p)
+        self.n_torques = int(torques.shape[1])
+        check = ca.Function('rti_check', [u, p], [v, g, torques, ca.sumsqr(res)])
         self.compiled = False
         if jit:
-            library = _compiled([jac, check], 'rti-condensed')
+            library = _compiled([jac, check], f'rti-condensed-{type(ocp).__name__}')
             if library is not None:
                 jac = ca.external('rti_jacobians', str(library))
                 check = ca.external('rti_check', str(library))
@@ -146,39 +164,113 @@ class RtiSolver:
         for i, arg in enumerate(self._args):
             self._buffer.set_arg(i, memoryview(arg))
         self._buffer.set_res(0, memoryview(self._out))
+        # The same QP data and check, evaluated apart for the warm active-set step.
+        self._jac = FastFunction(jac)
+        self._check = FastFunction(check)
+        self._eye = LEVENBERG * np.eye(nu * n)
+        self._active = np.zeros(self.rows.size, dtype=np.int8)
+        """Working-set guess per QP row: +1 upper bound active, -1 lower, 0 inactive (the
+        last step's active set)."""
+        self.warm_steps = 0
+        """Steps whose QP was solved by the warm active set (``_warm_step``)."""
+        self.qp_calls = 0
+        """Steps that called the QP solver."""
+        self.warm_active_set = True
+        """Try the last active set first (``_warm_step``); False: always the QP solver."""
+        self.line_search = True
+        """Shorten a step that leaves a constraint violated and increases the merit
+        function (``_backtrack``); False: full steps only."""
+        self.line_searches = 0
+        """Steps shortened by ``_backtrack``."""
 
-    def _decision(self, u: ca.SX, p: ca.SX) -> ca.SX:
-        """The NLP's decision vector as a function of the scaled accelerations ``u``.
+    def _warm_step(self, u: NDArray[np.float64], p: NDArray[np.float64], lbc: NDArray,
+                   ubc: NDArray, equality: NDArray[np.bool_]
+                   ) -> tuple[NDArray[np.float64], NDArray[np.float64]] | None:
+        """The QP's exact solution if the last active set is still the right one, else None.
 
-        Same updates as ``EndpointOcp`` (``z_{k+1} = z_k + h_k dz_k + h_k^2 a_k / 2``,
-        ``dz_{k+1} = dz_k + h_k a_k``) from the measured state ``p[:10]``; the torque state
-        of knot ``k + 1`` is the torque of interval ``k`` (``EndpointOcp.f_torques``, which
-        does not depend on the torque states), that of knot 0 the previous torque.
+        Solves the KKT system of the QP with the equality rows and the last step's active
+        inequality rows held at their bounds, and accepts the result only if it satisfies
+        every other row (primal) and each held inequality's multiplier has its sign (dual):
+        then it is the QP's unique optimum (strictly convex), as the QP solver would return
+        it. This is the hot start of an active-set method: the active set changes on few
+        control steps (measured on a double-support walk: 1-4 active rows, changing on a
+        few per cent of the steps), so the dense QP solver runs only there.
+
+        Returns ``(step d, multipliers lam_a of the QP rows)`` (CasADi's sign: > 0 upper).
         """
-        lay = self.ocp.layout
-        n, nz = lay.knots, lay.NUS
-        scale = p[lay.n_p - N_CONSTS + 32:lay.n_p - N_CONSTS + 37]
-        sqrt_h = p[20:20 + n]
-        w_prev = p[20 + 2 * n:20 + 2 * n + 5]
-        z, dz = [p[:nz]], [p[nz:2 * nz]]
-        for k in range(n):
-            a = ACC_SCALE * u[nz * k:nz * (k + 1)]
-            hk = sqrt_h[k] ** 2
-            z.append(z[k] + hk * dz[k] + 0.5 * hk ** 2 * a)
-            dz.append(dz[k] + hk * a)
+        # (FastFunction gives each output transposed: Jt is J', Jct is Jc')
+        r, Jt, c0, Jct = self._jac.call(u, p)
+        H = Jt @ Jt.T + self._eye
+        grad = Jt @ r[0]
+        Jc = Jct.T
+        lo, hi = lbc - c0[0], ubc - c0[0]
+        held = equality | (self._active != 0)
+        value = np.where(equality | (self._active < 0), lo, hi)[held]
+        if not np.all(np.isfinite(value)):
+            return None
+        A = Jc[held]
+        m = A.shape[0]
+        K = np.zeros((u.size + m, u.size + m))
+        K[:u.size, :u.size] = H
+        K[:u.size, u.size:] = A.T
+        K[u.size:, :u.size] = A
+        try:
+            sol = np.linalg.solve(K, np.concatenate([-grad, value]))
+        except np.linalg.LinAlgError:
+            return None
+        d, mu = sol[:u.size], sol[u.size:]
+        Ad = Jc @ d
+        tol = _ACTIVE_TOL * (1.0 + np.abs(Ad))
+        free = ~held
+        if np.any(Ad[free] < lo[free] - tol[free]) or np.any(Ad[free] > hi[free] + tol[free]):
+            return None
+        side = self._active[held]
+        if np.any(mu[side > 0] < -_ACTIVE_TOL) or np.any(mu[side < 0] > _ACTIVE_TOL):
+            return None
+        lam = np.zeros(self.rows.size)
+        lam[held] = mu
+        return d, lam
 
-        def vector(w_states: list[ca.SX]) -> ca.SX:
-            parts: list[ca.SX] = []
-            for k in range(n):
-                parts += [z[k], dz[k] / RATE_SCALE, w_states[k], u[nz * k:nz * (k + 1)]]
-            return ca.vertcat(*parts, z[n], dz[n] / RATE_SCALE, w_states[n])
+    def _evaluate(self, u: NDArray[np.float64], p: NDArray[np.float64]
+                  ) -> tuple[NDArray, NDArray, NDArray, float]:
+        """``(v, g, torques (N, n_torques), cost)`` at the controls ``u``."""
+        v, g, tq, f = (a.copy() for a in self._check.call(u, p))
+        return v[0], g[0], tq.T, float(f[0, 0])
 
-        w0 = w_prev / scale
-        torques = self.ocp.f_torques(vector([w0] * (n + 1)), p)  # (N, 5) N·m
-        return vector([w0] + [torques[k, :].T / scale for k in range(n)])
+    def _backtrack(self, start: NDArray[np.float64],
+                   here: tuple[NDArray, NDArray, NDArray, float], full: NDArray[np.float64],
+                   values: tuple[NDArray, NDArray, NDArray, float], lam_a: NDArray,
+                   p: NDArray, lbg: NDArray, ubg: NDArray
+                   ) -> tuple[NDArray[np.float64], tuple[NDArray, NDArray, NDArray, float]]:
+        """The full step ``start -> full`` or a shorter one, by the l1 merit function.
+
+        ``phi(u) = f(u) + rho |violation(u)|_1`` with ``rho = 2 max|lam| + 1`` (an exact
+        penalty, Nocedal & Wright 2006, section 18.3): the full step is kept if it does not
+        increase ``phi``, else the first of ``BACKTRACK`` fractions of it that decreases it
+        (one evaluation each). Run only when the full step leaves a constraint violated:
+        a linearisation that overshoots (a torque bound through the contact forces in
+        double support) would otherwise make the next Gauss-Newton steps oscillate.
+        """
+        rho = 2.0 * float(np.max(np.abs(lam_a), initial=0.0)) + 1.0
+
+        def merit(g: NDArray, f: float) -> float:
+            return f + rho * float(np.sum(np.maximum(lbg - g, 0.0))
+                                   + np.sum(np.maximum(g - ubg, 0.0)))
+
+        phi0 = merit(here[1], here[3])
+        if not math.isfinite(phi0) or merit(values[1], values[3]) <= phi0:
+            return full, values
+        self.line_searches += 1
+        d = full - start
+        for alpha in BACKTRACK:
+            u = start + alpha * d
+            trial = self._evaluate(u, p)
+            if np.all(np.isfinite(trial[1])) and merit(trial[1], trial[3]) < phi0:
+                return u, trial
+        return full, values
 
     def solve(self, u0: NDArray[np.float64], p: NDArray[np.float64], lbg: NDArray,
-              ubg: NDArray, *, max_steps: int = 1, tol: float = 1e-4) -> RtiResult:
+              ubg: NDArray, *, max_steps: int = 1, tol: float | NDArray = 1e-4) -> RtiResult:
         """Gauss-Newton steps from the scaled accelerations ``u0`` until the constraints hold.
 
         Args:
@@ -188,7 +280,8 @@ class RtiSolver:
             lbg: lower bounds of all ``EndpointOcp`` constraint rows.
             ubg: upper bounds of the same rows.
             max_steps: steps at most (>= 1; the first is always taken).
-            tol: stop once the largest violation is at most this (and the QPs succeeded).
+            tol: stop once no row is violated by more than this (a number, or one per
+                row of ``lbg``) and the QPs succeeded.
 
         Raises:
             RuntimeError: a CasADi evaluation failed.
@@ -198,29 +291,61 @@ class RtiSolver:
         arg_p[:] = p
         arg_lb[:] = lbg[self.rows]
         arg_ub[:] = ubg[self.rows]
+        equality = np.isfinite(arg_lb) & (arg_lb == arg_ub)
         sl = self._slices
         qp_ok = True
         steps = 0
+        here: tuple[NDArray, NDArray, NDArray, float] | None = None   # values at u
         while True:
-            arg_u[:] = u
-            self._eval()
-            if self._buffer.ret() != 0:
-                raise RuntimeError(f'rti_step evaluation failed ({self._buffer.ret()})')
-            out = self._out.copy()
+            start = u
+            warm = (self._warm_step(u, p, arg_lb, arg_ub, equality)
+                    if self.warm_active_set and np.all(np.isfinite(u)) else None)
+            if warm is not None:
+                d, lam_a = warm
+                u = u + d
+                v, g, torques, f = self._evaluate(u, p)
+                self.warm_steps += 1
+            else:
+                arg_u[:] = u
+                self._eval()
+                if self._buffer.ret() != 0:
+                    raise RuntimeError(f'rti_step evaluation failed ({self._buffer.ret()})')
+                out = self._out.copy()
+                self.qp_calls += 1
+                qp_ok = qp_ok and bool(self._buffer.stats().get('success', False))
+                u, v, g, lam_a = out[sl[0]], out[sl[1]], out[sl[2]], out[sl[5]]
+                torques = out[sl[3]].reshape(-1, self.n_torques)
+                f = float(out[sl[4]][0])
             steps += 1
-            qp_ok = qp_ok and bool(self._buffer.stats().get('success', False))
-            u = out[sl[0]]
-            g = out[sl[2]]
-            finite = bool(np.all(np.isfinite(out)))
-            violation = float(max(np.max(lbg - g, initial=0.0),
-                                  np.max(g - ubg, initial=0.0))) if finite else math.inf
-            if steps >= max_steps or not finite or (violation <= tol and qp_ok):
+            finite = bool(np.all(np.isfinite(u)) and np.all(np.isfinite(g))
+                          and np.all(np.isfinite(v)))
+            if self.line_search and finite and not _within(g, lbg, ubg, tol):
+                if here is None:
+                    here = self._evaluate(start, p)
+                u, (v, g, torques, f) = self._backtrack(start, here, u, (v, g, torques, f),
+                                                        lam_a, p, lbg, ubg)
+            here = (v, g, torques, f)
+            self._active = np.where(np.abs(lam_a) > _ACTIVE_TOL,
+                                    np.sign(lam_a), 0).astype(np.int8) if finite else \
+                np.zeros_like(self._active)
+            self._active[equality] = 0
+            violation = _violation(g, lbg, ubg) if finite else math.inf
+            if steps >= max_steps or not finite or (_within(g, lbg, ubg, tol) and qp_ok):
                 break
         lam_g = np.zeros(lbg.size)
-        lam_g[self.rows] = out[sl[5]]
-        return RtiResult(x=out[sl[1]], g=g, torques=out[sl[3]].reshape(-1, 5),
-                         f=float(out[sl[4]][0]), lam_g=lam_g, steps=steps, qp_ok=qp_ok,
-                         violation=violation, finite=finite)
+        lam_g[self.rows] = lam_a
+        return RtiResult(x=v, g=g, torques=torques, f=f, lam_g=lam_g, steps=steps,
+                         qp_ok=qp_ok, violation=violation, finite=finite)
+
+
+def _violation(g: NDArray, lbg: NDArray, ubg: NDArray) -> float:
+    """Largest violation of ``lbg <= g <= ubg`` (0 if none)."""
+    return float(max(np.max(lbg - g, initial=0.0), np.max(g - ubg, initial=0.0)))
+
+
+def _within(g: NDArray, lbg: NDArray, ubg: NDArray, tol: float | NDArray) -> bool:
+    """No row of ``g`` outside ``[lbg, ubg]`` by more than ``tol`` (scalar or per row)."""
+    return bool(np.all(lbg - g <= tol) and np.all(g - ubg <= tol))
 
 
 def _compiled(functions: list[ca.Function], tag: str) -> Path | None:

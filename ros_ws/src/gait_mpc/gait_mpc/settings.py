@@ -87,6 +87,13 @@ class MpcSettings:
     0.1 degree and cost a third more iterations)."""
     deadline_s: float = field(default=0.0, metadata=_key('mpc.deadline_s'))
     """Wall-time budget of one solve (s); 0 (default) means one control period."""
+    solve_budget_s: float = field(default=0.0, metadata=_key('mpc.solve_budget_s'))
+    """Wall-clock limit (s, >= 0) of an IPOPT solve in a control step (the fallback of a
+    real-time iteration, or every step with ``solver: ipopt``; IPOPT's ``max_wall_time``);
+    0 (default) means 20 control periods (0.2 s at 100 Hz). No control step runs unbounded,
+    and Ctrl-C or SIGTERM (handled between solves) takes effect within a second; presolves
+    get 1 s. A real-time iteration takes milliseconds. FATROP (seed mode) has no such
+    limit."""
     warm_start: str = field(default='primal', metadata=_key('mpc.warm_start'))
     """``'primal'`` (default): start each solve from the previous solution shifted in time;
     ``'primal_dual'``: also reuse the multipliers (IPOPT warm-start point); ``'none'``: a
@@ -196,6 +203,11 @@ class MpcSettings:
         return self.deadline_s if self.deadline_s > 0 else self.period_s
 
     @property
+    def solve_budget(self) -> float:
+        """Effective wall-clock limit of a control step's full solve (s)."""
+        return self.solve_budget_s if self.solve_budget_s > 0 else 20.0 * self.period_s
+
+    @property
     def tracked(self) -> tuple[int, ...]:
         """Indices in ``COORDINATES`` of the tracked coordinates (empty when off)."""
         if self.w_tracking <= 0:
@@ -226,7 +238,8 @@ class MpcSettings:
             v = getattr(self, name)
             if not (math.isfinite(v) and v > 0):
                 raise bad(name, 'a finite number > 0')
-        for name in _WEIGHT_FIELDS + ('deadline_s', 'clearance_m', 'ground_tolerance_m',
+        for name in _WEIGHT_FIELDS + ('deadline_s', 'solve_budget_s', 'clearance_m',
+                                      'ground_tolerance_m',
                                       'range_tolerance_rad'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):

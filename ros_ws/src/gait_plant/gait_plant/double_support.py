@@ -39,6 +39,7 @@ from gait_model.double_support import (
     build_double_support,
     heel_strike,
 )
+from gait_plant.integrator import FastFunction, compile_function
 from gait_plant.plant import Plant, PlantSettings
 
 __all__ = ['DEFAULT_BAUMGARTE_HZ', 'DoubleSupportLog', 'DoubleSupportPlant', 'Phase']
@@ -46,8 +47,15 @@ __all__ = ['DEFAULT_BAUMGARTE_HZ', 'DoubleSupportLog', 'DoubleSupportPlant', 'Ph
 DEFAULT_BAUMGARTE_HZ = 20.0
 """Baumgarte rate ``omega`` (1/s) of the constraint stabilisation (critically damped)."""
 
+PROJECTION_ITERATIONS = 3
+"""Gauss-Newton steps of the compiled position projection (an RK4 step leaves a residual
+of about 1e-9 m; each step squares it)."""
+
 _NZ = N_COORDINATES
 _EPS_S = 1e-9
+_PROJECTION_TOL_M = 1e-9
+"""Largest residual (m) after the compiled projection; more: the step-by-step numpy
+projection runs (and says when the toe is out of reach)."""
 
 
 class Phase:
@@ -132,13 +140,64 @@ class DoubleSupportPlant(Plant):
         k2 = f(x + 0.5 * h * k1)
         k3 = f(x + 0.5 * h * k2)
         k4 = f(x + h * k3)
-        self._rk4 = ca.Function('ds_rk4', [x, w, p, h],
-                                [x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)])
+        x_rk4 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        self._rk4 = ca.Function('ds_rk4', [x, w, p, h], [x_rk4])
+        kernel = self._step_kernel(x, w, p, h, x_rk4)
+        compiled = compile_function(kernel, 'plant_ds')
+        self.compiled = compiled is not None
+        """The double-support step runs as compiled C (else on CasADi's virtual machine)."""
+        self._kernel = compiled if compiled is not None else kernel
+        self._periods: dict[int, FastFunction] = {}
         self.phase = Phase.SINGLE
         self.toe = np.zeros(2)
         self.heel_floor_m = -math.inf
         self.t_toe_off_s = -math.inf
         self.log = DoubleSupportLog()
+
+    def _step_kernel(self, x: ca.SX, w: ca.SX, p: ca.SX, h: ca.SX,
+                     x_rk4: ca.SX) -> ca.Function:
+        """One internal double-support step as one function ``(x, w, toe, h) -> (x1, y)``.
+
+        ``x1``: the RK4 step projected onto the toe constraint, the position by
+        ``PROJECTION_ITERATIONS`` Gauss-Newton steps (``DoubleSupportModel.project_position``),
+        the rates in the kinetic-energy metric (``project_velocity``). ``y`` (7): the
+        constraint residual before and after the projection (m), the toe force ``[Fx, Fy]``
+        and the stance-ankle force ``[Rx, Ry]`` (N) of ``w`` at ``x1`` (exact KKT solve,
+        no Baumgarte term), the trailing ankle's height (m, relative to the stance ankle).
+        """
+        ds = self.ds
+        c_before = ds.f_constraint(x_rk4[:_NZ], p)
+        z = x_rk4[:_NZ]
+        for _ in range(PROJECTION_ITERATIONS):
+            G = ds.f_constraint_jacobian(z, p).T
+            z = z - G * ds.f_constraint(z, p) / ca.dot(G, G)
+        G = ds.f_constraint_jacobian(z, p).T
+        B_inv_G = ca.solve(self.model.f_mass_matrix(z), G)
+        dz0 = x_rk4[_NZ:]
+        dz = dz0 - B_inv_G * ca.dot(G, dz0) / ca.dot(G, B_inv_G)
+        sol = ds.f_forward(z, dz, w, p, 0.0)
+        ddz, lam = sol[:_NZ], sol[_NZ]
+        F = ds.f_toe_force(z, lam, w[5], p)
+        R1 = ds.f_stance_force(z, dz, ddz, lam, w[5], p)
+        y = ca.vertcat(c_before, ds.f_constraint(z, p), F, R1,
+                       self.model.f_swing_ankle(z)[1])
+        return ca.Function('gait_plant_ds_step', [x, w, p, h], [ca.vertcat(z, dz), y])
+
+    def _period(self, n: int) -> FastFunction:
+        """``(x0, w, toe, h) -> (X (10 x n), Y (7 x n))``: ``n`` steps in one call."""
+        fast = self._periods.get(n)
+        if fast is None:
+            x0 = ca.MX.sym('x0', STATE_DIM)
+            w = ca.MX.sym('w', N_INPUTS)
+            p = ca.MX.sym('p', 2)
+            h = ca.MX.sym('h')
+            acc = self._kernel.mapaccum('ds_steps', n, [0], [0])
+            xs, ys = acc(x0, ca.repmat(w, 1, n), ca.repmat(p, 1, n), ca.repmat(h, 1, n))
+            fast = FastFunction(ca.Function(f'ds_{n}', [x0, w, p, h], [xs, ys]))
+            if len(self._periods) >= 32:
+                self._periods.pop(next(iter(self._periods)))
+            self._periods[n] = fast
+        return fast
 
     # -- phases -----------------------------------------------------------------------
     def reset(self, plan: StepPlan, stance_ankle_xy: tuple[float, float] = (0.0, 0.0)) -> None:
@@ -248,6 +307,30 @@ class DoubleSupportPlant(Plant):
         rate = self.settings.internal_rate_hz
         n = max(1, math.ceil(duration_s * rate - 1e-9))
         h = duration_s / n
+        res = self._period(n).call(self.x, w, self.toe, h)
+        out, y = res[0].copy(), res[1].copy()
+        if np.all(np.isfinite(out)) and np.all(np.abs(y[:, 1]) <= _PROJECTION_TOL_M):
+            log = self.log
+            log.max_constraint_m = max(log.max_constraint_m, float(np.max(np.abs(y[:, 0]))))
+            log.times_s.extend((self.t_s + h * np.arange(1, n + 1)).tolist())
+            log.toe_force.extend(y[:, 2:4].copy())
+            log.stance_force.extend(y[:, 4:6].copy())
+            log.tension_samples += int(np.count_nonzero(y[:, 3] < 0.0))
+            heel_min = self.heel_floor_m - self.settings.ground_tolerance_m
+            log.heel_samples += int(np.count_nonzero(y[:, 6] < heel_min))
+            self.x = out[-1].copy()
+            self.w = w.copy()
+            self.t_s += duration_s
+            return out
+        return self._advance_double_stepwise(w, n, h)
+
+    def _advance_double_stepwise(self, w: NDArray[np.float64], n: int, h: float) -> NDArray:
+        """``_advance_double`` one internal step at a time, with the numpy projections.
+
+        Raises:
+            ValueError: the toe is out of reach of the trailing ankle.
+        """
+        duration_s = n * h
         ds, toe, log = self.ds, self.toe, self.log
         tol = self.settings.ground_tolerance_m
         heel_min = self.heel_floor_m - tol

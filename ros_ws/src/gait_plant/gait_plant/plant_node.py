@@ -26,8 +26,8 @@ integrates the tick with the command fixed when the tick began (the newest one s
 before it then), publishes the new state and fixes the next tick's command in the same way.
 A malformed message is logged once and counted; the node never raises on bad input.
 
-``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` (default) integrates ``Plant``
-(single support, the swing-ankle torque zeroed); ``'double-support'`` integrates
+``phases`` (``gait_contract.schedule.PHASES``): ``'seed'`` integrates ``Plant`` (single
+support, the swing-ankle torque zeroed); ``'double-support'`` (default) integrates
 ``gait_plant.double_support.DoubleSupportPlant``: every step is double support (trailing foot
 on its toe, both legs loaded) until the plan's ``t_toe_off_s``, then single support, and the
 stance change is its heel strike into the next double support, exactly as

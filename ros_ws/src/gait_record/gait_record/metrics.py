@@ -230,6 +230,7 @@ def compute_metrics(run: RunData) -> dict[str, Any]:
         'gait_lab': gait_lab(run, plant.times_s, plant.angles, mocap_at_plant),
         'timing': _timing(run),
         'realtime_factor': _num(run.realtime_factor),
+        'startup_wall_s': _num(run.startup_wall_s),
         **walk_status(run),
     }
 
@@ -396,7 +397,8 @@ def summarise_metrics(metrics: Mapping[str, Any]) -> str:
     steps = metrics.get('steps') or []
     lines.append(f'steps: {len(steps)}; mode {metrics.get("mode") or "-"}; mocap '
                  f'{metrics.get("mocap") or "-"}; real-time factor '
-                 f'{fmt(metrics.get("realtime_factor"))}')
+                 f'{fmt(metrics.get("realtime_factor"))} (after '
+                 f'{fmt(metrics.get("startup_wall_s"))} s of start-up)')
     lab = metrics.get('gait_lab') or {}
     knees = lab.get('swing_knee') or []
     if knees:

@@ -252,8 +252,13 @@ class RunData:
 
     @property
     def realtime_factor(self) -> float | None:
-        """Simulated time over wall time of the run (written at its end), or None."""
+        """Simulated over wall time of the walk (first clock tick to end), or None."""
         return _float(self.metadata.get('realtime_factor'))
+
+    @property
+    def startup_wall_s(self) -> float | None:
+        """Wall time until every node was ready and the clock started (s), or None."""
+        return _float(self.metadata.get('startup_wall_s'))
 
     # -- time ------------------------------------------------------------------------------
     def window(self) -> tuple[float, float]:

@@ -20,9 +20,9 @@ from gait_contract.errors import GaitInputError
 from gait_contract.schedule import (
     DOUBLE_SUPPORT,
     PHASES,
-    SEED_PHASES,
     check_phases,
     end_tick,
+    phases_for_mode,
     run_mode_label,
 )
 from gait_contract.timing import LOCKSTEP, TIMING_KEY, TIMINGS, check_timing
@@ -48,9 +48,9 @@ class RunRequest:
     mode: str = 'predictive'
     """``predictive`` (boundary values only) or ``tracking`` (follows the mocap frames)."""
     phases: str | None = None
-    """Phase mode, one of ``gait_contract.schedule.PHASES`` (``seed``: single support only;
-    ``double-support``: each step starts in double support); ``None`` = the configuration's
-    (``seed`` by default)."""
+    """Phase mode, one of ``gait_contract.schedule.PHASES`` (``double-support``: each step
+    starts in double support; ``seed``: single support only, the thesis' model); ``None`` =
+    the configuration's (``double-support`` by default; ``seed`` in tracking mode)."""
     timing: str | None = None
     """Timing contract, one of ``gait_contract.timing.TIMINGS`` (``lockstep``: the plant
     waits for each command; ``realtime``: one period of computation delay, compensated by
@@ -119,8 +119,9 @@ def build_parameters(req: RunRequest, node_classes: tuple[type, ...]) -> dict[st
         cli['subject.height_m'] = float(req.height_m)
     if req.steps is not None:
         cli['steps'] = int(req.steps)
-    if req.phases is not None:
-        cli['phases'] = str(req.phases)
+    phases = phases_for_mode(req.mode, req.phases)
+    if phases is not None:
+        cli['phases'] = phases
     if req.timing is not None:
         cli[TIMING_KEY] = str(req.timing)
     params: dict[str, dict[str, Any]] = {}
@@ -222,6 +223,7 @@ def run_pipeline(
             runtime.observe(_end_when_fallen(runtime))
             stats = _run_with_progress(runtime, until_s, progress)
             recorder.set_metadata('realtime_factor', repr(stats.realtime_factor))
+            recorder.set_metadata('startup_wall_s', repr(stats.startup_wall_s))
         except KeyboardInterrupt:
             interrupted = True
         finally:
@@ -258,7 +260,7 @@ def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
         listed = ', '.join(f'{node}.phases={v!r}' for node, v in sorted(values.items()))
         raise GaitInputError(f'the nodes disagree on the phase mode ({listed}); set it once, '
                              'e.g. in a "/**" section or with --phases')
-    phases = check_phases(modes.pop()) if modes else SEED_PHASES
+    phases = check_phases(modes.pop()) if modes else PHASES[0]
     if phases == DOUBLE_SUPPORT:
         for key in SHARED_DOUBLE_SUPPORT_KEYS:
             seen = {node: p[key] for node, p in effective.items() if key in p}

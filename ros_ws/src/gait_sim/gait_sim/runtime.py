@@ -97,7 +97,12 @@ class RuntimeStats:
     wall_time_s: float
     """Wall time spent inside ``run`` (s)."""
     realtime_factor: float
-    """``sim_time_s / wall_time_s``: above 1 is faster than real time (inf if no wall time)."""
+    """Simulated over wall time of the walk (s/s): above 1 is faster than real time (inf if
+    no wall time). With a clock publisher the walk starts at its first ``/clock`` message
+    (once every node is ready), so the start-up (``startup_wall_s``) is not in it."""
+    startup_wall_s: float = 0.0
+    """Wall time inside ``run`` before the first ``/clock`` message (s): the nodes getting
+    ready (e.g. the MPC's presolves); 0 without a clock publisher."""
     callbacks: dict[CallbackKey, CallbackStats] = field(default_factory=dict)
     """Per ``(node, kind, topic or period)``."""
     log_counts: dict[tuple[str, str], int] = field(default_factory=dict)
@@ -194,6 +199,8 @@ class _Publisher:
         topic = self.topic
         if topic.name == CLOCK.name:
             rt._check(record, topic.msg_type)
+            if rt._startup is None:
+                rt._startup = (rt._wall_s + rt._clock() - rt._run_wall0, rt._now_ns)
             rt._clock_to(round(record.stamp_s * 1e9))
         message = _Message(topic, record, rt._now_ns)
         subs = rt._subs.get(topic.name)
@@ -360,6 +367,10 @@ class LocalRuntime:
         self._observers: list[Callable[[Topic, Any, int], None]] = []
         self._observed: list[_Message] = []
         self._wall_s = 0.0
+        self._run_wall0 = 0.0
+        self._startup: tuple[float, int] | None = None
+        """(wall time inside ``run`` before the first ``/clock`` message (s), sim time then
+        (ns))."""
         self._stop = False
         self._closed = False
         self._clocked = False
@@ -468,6 +479,7 @@ class LocalRuntime:
         until_ns = round(until_s * 1e9)
         clock = self._clock
         wall0 = clock()
+        self._run_wall0 = wall0
         sim0 = self._now_ns
         self._until_ns = until_ns
         self._pace = (wall0, sim0)
@@ -592,9 +604,11 @@ class LocalRuntime:
         """A snapshot of the statistics so far."""
         sim = self.now_s
         wall = self._wall_s
+        startup, sim0 = self._startup if self._startup is not None else (0.0, 0)
+        walk_wall = wall - startup
         return RuntimeStats(
-            sim_time_s=sim, wall_time_s=wall,
-            realtime_factor=sim / wall if wall > 0 else math.inf,
+            sim_time_s=sim, wall_time_s=wall, startup_wall_s=startup,
+            realtime_factor=(sim - sim0 / 1e9) / walk_wall if walk_wall > 0 else math.inf,
             callbacks={k: CallbackStats(s.count, s.total_s, s.max_s, s.deadline_misses)
                        for k, s in self._stats.items()},
             log_counts=dict(self._log_counts))

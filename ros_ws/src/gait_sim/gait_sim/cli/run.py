@@ -23,9 +23,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='predictive: each step sees only its boundary postures, duration '
                              'and anthropometrics (default); tracking: follows the mocap frames')
     parser.add_argument('--phases', metavar='{' + ','.join(PHASES) + '}',
-                        help='seed: single support only, the seed\'s model; double-support: '
-                             'each step starts in double support (both feet loaded) until toe '
-                             'off; default: the configuration\'s (seed)')
+                        help='double-support: each step starts in double support (both feet '
+                             'loaded) until toe off; seed: single support only, the seed\'s '
+                             'model; default: the configuration\'s (double-support; seed in '
+                             'tracking mode)')
     parser.add_argument('--timing', metavar='{' + ','.join(TIMINGS) + '}',
                         help='lockstep: the plant waits for each tick\'s command (the '
                              'deterministic simulation, as `ros2 launch` by default); realtime: '
