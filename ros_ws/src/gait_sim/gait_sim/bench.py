@@ -273,8 +273,11 @@ def _problem(trial: Path | None, steps: int) -> _Problem:
 
 # --------------------------------------------------------------------------- stage 1
 def _pipeline_run(trial: Path | None, config: BenchConfig, rate_hz: float,
-                  workdir: Path) -> dict[str, Any]:
-    """One ``run_pipeline`` (whole graph, local runtime) and its MPC solve times."""
+                  workdir: Path, phases: str | None = None) -> dict[str, Any]:
+    """One ``run_pipeline`` (whole graph, local runtime) and its MPC solve times.
+
+    ``phases``: the phase mode (``None``: the default, double support).
+    """
     from gait_sim.pipeline import RunRequest, run_pipeline
 
     times: list[float] = []
@@ -304,7 +307,8 @@ def _pipeline_run(trial: Path | None, config: BenchConfig, rate_hz: float,
     out = workdir / f'run_{len(list(workdir.iterdir()))}'
     t0 = time.perf_counter()
     outcome = run_pipeline(RunRequest(out_dir=out, mocap=trial, steps=config.steps,
-                                      overrides=overrides), progress=False, on_runtime=hook)
+                                      phases=phases, overrides=overrides),
+                           progress=False, on_runtime=hook)
     wall = time.perf_counter() - t0
     metrics = outcome.metrics
     deadline_ms = 1e3 / rate_hz
@@ -318,6 +322,7 @@ def _pipeline_run(trial: Path | None, config: BenchConfig, rate_hz: float,
         'runtime_wall_s': stats.wall_time_s, 'sim_time_s': stats.sim_time_s,
         'node_ms_per_tick': {k: 1e3 * v / ticks for k, v in sorted(per_node.items())},
         'trial': _trial_name(trial), 'rate_hz': float(rate_hz),
+        'phases': str(metrics.get('phases')),
         'realtime_factor': float(metrics.get('realtime_factor', math.nan)),
         'solves': len(times), 'failures': int(m.get('failures', 0)),
         'solve_ms': _summary(times), 'cpu_ms': _summary(cpu), 'deadline_ms': deadline_ms,
@@ -541,7 +546,7 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
     trials = _resolve_trials(config, notes)
     rates = sorted({*config.rates_hz, 100.0})
     knots = tuple(sorted({int(n) for n in config.knots} | {_settings(config).knots}))
-    n_stages = (1 + len(trials) * len(rates) + 1 + 1 + len(knots)
+    n_stages = (1 + len(trials) * (len(rates) + 1) + 1 + 1 + len(knots)
                 + (1 if config.variants else 0))
     bar = _Stages(n_stages, progress)
     result: dict[str, Any] = {
@@ -565,7 +570,13 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
                     with bar.stage(f'pipeline {_trial_name(trial)} {rate:g} Hz'):
                         pipeline.setdefault(f'{rate:g}', []).append(
                             _pipeline_run(trial, config, rate, Path(tmp)))
+            seed = []
+            for trial in trials:   # the other phase mode, at 100 Hz
+                with bar.stage(f'pipeline {_trial_name(trial)} seed phases'):
+                    seed.append(_pipeline_run(trial, config, 100.0, Path(tmp), phases='seed'))
         _headline(result, pipeline)
+        result['phases'] = {
+            runs[0]['phases']: _phase_summary(runs) for runs in (pipeline['100'], seed)}
         with bar.stage('closed loop'):
             problems = [_problem(t, config.steps) for t in trials]
             loops = [_closed_loop_instances(p, settings) for p in problems]
@@ -629,6 +640,16 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
         result['plot'] = png.name
         out.write_text(json.dumps(jsonable(result), indent=1, allow_nan=True) + '\n')
     return result
+
+
+def _phase_summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
+    """Solve times, deadline misses and real-time factors of one phase mode's 100 Hz runs."""
+    times = [t for run in runs for t in run['_times_ms']]
+    return {'mpc_solve_ms': _summary(times), 'solves': len(times),
+            'deadline_misses': int(sum(run['deadline_misses'] for run in runs)),
+            'failures': int(sum(run['failures'] for run in runs)),
+            'realtime_factor': {run['trial']: run['realtime_factor'] for run in runs},
+            'node_ms_per_tick': {run['trial']: run['node_ms_per_tick'] for run in runs}}
 
 
 def _headline(result: dict[str, Any], pipeline: Mapping[str, list[dict[str, Any]]]) -> None:
@@ -736,6 +757,12 @@ def format_table(result: Mapping[str, Any]) -> str:
                  f'{k} Hz {v["count"]}/{v["solves"]}'
                  for k, v in sorted(result.get('deadline_misses', {}).items(),
                                     key=lambda kv: float(kv[0])))]
+    for phases, p in result.get('phases', {}).items():
+        ps = p.get('mpc_solve_ms', {})
+        rtf = ', '.join(f'{k} {_f(v)}' for k, v in p.get('realtime_factor', {}).items())
+        lines.append(f'phases {phases} (100 Hz): solve ms p50 {_f(ps.get("p50"))}  p99 '
+                     f'{_f(ps.get("p99"))}  max {_f(ps.get("max"))}; deadline misses '
+                     f'{p.get("deadline_misses")}/{p.get("solves")}; real-time factor {rtf}')
     base = result.get('baseline', {})
     if base:
         lines.append(f'{"formulation":<18}{"solve p50 ms":>14}{"ratio":>8}{"step p50 ms":>13}'
