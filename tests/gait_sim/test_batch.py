@@ -404,6 +404,9 @@ def _real_graph() -> None:
 
 
 REAL_GRID = "'*.model.parameter_set': [seed, de_leva]\n"
+NO_JIT = 'mpc:\n  ros__parameters:\n    mpc:\n      jit: false\n'
+"""(the seed parameter set is a subject of its own: no two-minute compilation of its
+double-support NLP in the tests)"""
 
 
 def test_real_pipeline_batch_workers_and_local_cluster_agree(
@@ -414,8 +417,11 @@ def test_real_pipeline_batch_workers_and_local_cluster_agree(
     monkeypatch.setitem(cli_main.VERBS, 'batch', ('gait_sim.cli.batch', 'batch'))
     grid = write_grid(tmp_path, REAL_GRID)
     out = tmp_path / 'p'
+    config = tmp_path / 'nojit.yaml'
+    config.write_text(NO_JIT)
     code = cli_main.main(['batch', 'default', '--grid', str(grid), '--steps', '1',
-                          '--workers', '2', '--out', str(out), '--no-progress'])
+                          '--config', str(config), '--workers', '2', '--out', str(out),
+                          '--no-progress'])
     rows = read_csv(out / 'results.csv')
     assert code == 0, [r['error'] for r in rows]
     assert [r['*.model.parameter_set'] for r in rows] == ['seed', 'de_leva']
@@ -425,7 +431,8 @@ def test_real_pipeline_batch_workers_and_local_cluster_agree(
         assert math.isfinite(float(row['rms_mean']))
     assert rows[0]['rms_mean'] != rows[1]['rms_mean']  # the subject model matters
     dask = run_batch((Trial('default', None),), load_grid(grid), tmp_path / 'd',
-                     base=RunRequest(out_dir=tmp_path, steps=1), executor='dask', workers=2,
+                     base=RunRequest(out_dir=tmp_path, steps=1, config=config), executor='dask',
+                     workers=2,
                      progress=False)
 
     def strip(rs: Any) -> list[dict[str, str]]:

@@ -16,6 +16,7 @@ from gait_sim.cli.run import EXIT_FELL
 WEAK = """mpc:
   ros__parameters:
     mpc:
+      jit: false
       bounds:
         hip_flexion_nm: 5.0
         hip_extension_nm: 5.0

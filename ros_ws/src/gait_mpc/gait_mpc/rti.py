@@ -1,25 +1,27 @@
-"""Real-time iteration: one Gauss-Newton SQP step per control step (``mpc.solver: rti``).
+"""Real-time iteration: Gauss-Newton SQP steps per control step (``mpc.solver: rti``).
 
-The cost of ``EndpointOcp`` is a sum of squares ``|r(v, p)|^2`` (``EndpointOcp._residual``),
-so ``J' J`` is a positive semi-definite Hessian that needs neither second derivatives nor
-regularisation (Gauss-Newton; constraint curvature ignored). The step is taken in the
-condensed (single-shooting) form: the unknowns are the scaled joint accelerations
-``u = a / ACC_SCALE`` of the ``N`` intervals only (``5 N`` values); the states follow from
+For ``EndpointOcp`` (seed mode) and the double-support ``PhaseOcp`` alike: their cost is a
+sum of squares ``|r(v, p)|^2`` (``_residual``), so ``J' J`` is a positive semi-definite
+Hessian that needs neither second derivatives nor regularisation (Gauss-Newton; constraint
+curvature ignored). The step is taken in the condensed (single-shooting) form: the unknowns
+are the scaled controls of the ``N`` intervals only (``ocp.condensed``: accelerations, and in
+double support the toe multiplier and the trailing ankle torque); the states follow from
 them by the NLP's own exact double-integrator updates and the torque states by the inverse
 dynamics, so every iterate satisfies the dynamics exactly and only the path constraints
-(torques, ranges, clearance) remain as inequalities ``c(u)``. One step from ``u`` solves the
-dense QP in ``d``::
+(torques, ranges, clearance, contact rows) remain as inequalities ``c(u)``. One step from
+``u`` solves the dense QP in ``d``::
 
     min  1/2 d' (J' J + eps I) d + (J' r)' d      s.t.  lbc - c(u) <= J_c d <= ubc - c(u)
 
-and moves to ``u + d`` (full step, no line search: the iterate is the previous solution
-shifted in time, already close). The whole step (QP data, QP, check of the new iterate) is
-one CasADi function: the residual and constraint Jacobians come from code compiled to C once
-per source hash and cached on disk like ``EndpointOcp._compiled``, the QP is solved by DAQP
-(dense dual active set, ``ca.conic(..., 'daqp')``). Measured alternatives (docs/tuning.md,
-"Speed"): HPIPM on the sparse stage-wise QP (``N``/``nx``/``nu``/``ng`` options) costs about
-0.3 ms per call plus 0.1 ms per interior-point iteration through CasADi's interface, more than
-the dense solve of the condensed QP; qpOASES is as fast but multi-threads; OSQP and qrqp are
+and moves to ``u + d`` (the iterate is the previous solution shifted in time, already close;
+a step that leaves a row violated and increases the l1 merit function is shortened,
+``RtiSolver._backtrack``). The QP is first tried with the last step's active set (a KKT
+solve, kept only if primal and dual feasible: ``RtiSolver._warm_step``), else solved by DAQP
+(dense dual active set, ``ca.conic(..., 'daqp')``). The residual and constraint Jacobians come
+from code compiled to C once per source hash and cached on disk like the NLPs. Measured
+alternatives (docs/tuning.md, "Speed"): HPIPM on the sparse stage-wise QP costs about 0.3 ms
+per call plus 0.1 ms per interior-point iteration through CasADi's interface, more than the
+dense solve of the condensed QP; qpOASES is as fast but multi-threads; OSQP and qrqp are
 slower or fail.
 """
 
@@ -192,9 +194,10 @@ class RtiSolver:
         inequality rows held at their bounds, and accepts the result only if it satisfies
         every other row (primal) and each held inequality's multiplier has its sign (dual):
         then it is the QP's unique optimum (strictly convex), as the QP solver would return
-        it. This is the hot start of an active-set method: the active set changes on few
-        control steps (measured on a double-support walk: 1-4 active rows, changing on a
-        few per cent of the steps), so the dense QP solver runs only there.
+        it. This is the hot start of an active-set method: consecutive control steps mostly
+        share their active set (measured on the double-support walk of 02_01: 1-4 active
+        rows; the guess held on 75 of 112 steps), so the dense QP solver runs only on the
+        others.
 
         Returns ``(step d, multipliers lam_a of the QP rows)`` (CasADi's sign: > 0 upper).
         """
