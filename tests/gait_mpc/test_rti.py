@@ -110,3 +110,19 @@ def test_a_failed_rti_check_falls_back_to_the_full_solver(monkeypatch):
 def test_rti_solver_rejects_an_unknown_qp_solver():
     with pytest.raises(ValueError, match='qpsol'):
         RtiSolver(EndpointMpc(cases.model(), RTI.replace(solver='fatrop')).ocp, 'cplex')
+
+
+def test_a_seed_controller_that_cannot_follow_stops_paying_for_full_solves():
+    """Tiny torque bounds: the presolve fails, so every control step is a one-step real-time
+    iteration (FATROP, which has no time limit, no longer runs on each), each failure counted."""
+    weak = RTI.replace(hip_flexion_nm=5.0, hip_extension_nm=5.0, knee_extension_nm=5.0,
+                       knee_flexion_nm=5.0, ankle_plantarflexion_nm=5.0,
+                       ankle_dorsiflexion_nm=5.0)
+    mpc = EndpointMpc(cases.model(), weak)
+    plan = cases.nearby_plan()
+    x = np.concatenate([plan.z0, plan.dz0])
+    assert mpc.prepare(plan, x).held
+    results = [mpc.solve(plan.t_start_s + 0.01 * k, x, plan) for k in range(4)]
+    assert mpc.solves == 4 and mpc.failures == 4 and all(r.held for r in results)
+    assert all(r.solver_status.startswith('RTI') for r in results)
+    assert all(r.iterations <= 1 for r in results)

@@ -76,6 +76,7 @@ from gait_model.dynamics import relabel
 from gait_mpc._params import flatten, parameters_of, values_from
 from gait_mpc.closed_loop import ClosedLoopResult, StepEnd
 from gait_mpc.endpoint_mpc import (
+    FALLBACK_STREAK,
     SolveResult,
     clearance_profile,
     hermite_accelerations,
@@ -132,12 +133,6 @@ FORCE_TOL_N = 5.0
 by this much (N, under 1 % of body weight; ``_FEASIBILITY_TOL`` on the scaled rows is 0.03 N).
 Measured on 08_03: without it 63 % of the control steps took a second Gauss-Newton step
 for 0.1-2 N at the stance ankle's friction cone at the end of the horizon."""
-FALLBACK_STREAK = 1
-"""After this many failed IPOPT solves in a row (in control steps), the real-time iteration
-runs alone (from the cold guess when there is no plan; a failed one holds the last plan)
-until one succeeds again: a controller that cannot follow the walk no longer pays a full
-solve on every control step (issue 15: an infeasible setting still runs in real time, every
-failure counted)."""
 PRESOLVE_BUDGET_S = 1.0
 """Wall-clock limit of a presolve (s; ``prepare``, before the walk)."""
 RTI_ACCEPTABLE_TORQUE = 5e-2

@@ -57,6 +57,12 @@ _IPOPT_ACCEPTABLE = {'Solved_To_Acceptable_Level', 'Maximum_Iterations_Exceeded'
                      'Maximum_CpuTime_Exceeded', 'Maximum_WallTime_Exceeded',
                      'Search_Direction_Becomes_Too_Small'}
 _LIMITED = {'SOLVER_RET_LIMITED'}
+FALLBACK_STREAK = 1
+"""After this many failed full solves in a row in control steps (or a failed presolve), the
+real-time iteration runs alone (one probe step per control step, from the cold guess when
+there is no plan; a failed one holds the last plan) until one succeeds: a controller that
+cannot follow the walk no longer pays a full solve on every control step (issue 15: an
+infeasible setting still runs in real time, every failure counted)."""
 _FEASIBILITY_TOL = 1e-4
 
 
@@ -206,6 +212,7 @@ class EndpointMpc:
         self._y_start = 0.0
         self._x_start: NDArray[np.float64] | None = None
         self._step_constants: dict[str, Any] = {}
+        self._fallback_streak = 0
 
     def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
         """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
@@ -217,8 +224,9 @@ class EndpointMpc:
         """
         saved = (self._prev, self._w_prev, self._stance, self._step, self._y_start,
                  self._x_start, self._step_constants, self.solves, self.failures,
-                 self.deadline_misses, self.rti_fallbacks)
+                 self.deadline_misses, self.rti_fallbacks, self._fallback_streak)
         self._prev, self._w_prev, self._stance, self._step = None, None, None, None
+        self._fallback_streak = 0
         nominal = self._nominal.pop(plan.index, None)
         try:
             result = self.solve(plan.t_start_s, x_start, plan)
@@ -229,7 +237,9 @@ class EndpointMpc:
         finally:
             (self._prev, self._w_prev, self._stance, self._step, self._y_start,
              self._x_start, self._step_constants, self.solves, self.failures,
-             self.deadline_misses, self.rti_fallbacks) = saved
+             self.deadline_misses, self.rti_fallbacks, self._fallback_streak) = saved
+        if result.held:   # the full solver cannot solve this step: no fallbacks at first
+            self._fallback_streak = max(self._fallback_streak, FALLBACK_STREAK)
         return result
 
     def _carry_previous_torque(self, plan: StepPlan) -> None:
@@ -302,13 +312,20 @@ class EndpointMpc:
         # Real-time iteration on every control step that has a plan to start from: the
         # previous solution, or at a step's first control step its presolve (``prepare``);
         # the full solver only without one (or as the fallback).
-        use_rti = self._rti is not None and self._prev is not None and s.warm_start != 'none'
+        breaker = self._rti is not None and self._fallback_streak >= FALLBACK_STREAK
+        use_rti = self._rti is not None and s.warm_start != 'none' and (
+            self._prev is not None or breaker)
+        ran_full = False
         if use_rti:
-            a_init = self._shifted_accelerations(self._prev, t_s, tau, h)
-            sol, torques, iterations, status_text = self._solve_rti(a_init, p, lbg, ubg)
+            a_init = (self._shifted_accelerations(self._prev, t_s, tau, h)
+                      if self._prev is not None else
+                      hermite_accelerations(x, plan.zT, plan.dzT, tau, h))
+            sol, torques, iterations, status_text = self._solve_rti(
+                a_init, p, lbg, ubg, max_steps=1 if breaker else s.rti_max_steps)
             success = sol is not None and status_text == 'RTI'
             unified = ''
-        if sol is None and (self.rti_fallback or not use_rti):
+        if sol is None and ((self.rti_fallback and not breaker) or not use_rti):
+            ran_full = True
             if use_rti:
                 x_init, lam_g, lam_x = self._rollout(a_init, h, x), None, None
             else:
@@ -347,7 +364,10 @@ class EndpointMpc:
         usable = finite and (violation <= _FEASIBILITY_TOL or unchecked) and (
             success or status_text in _IPOPT_ACCEPTABLE or unified in _LIMITED
             or s.solver == 'sqp_rti' or unchecked)
-        if not usable or v is None or sol is None:
+        ok = usable and v is not None and sol is not None
+        if ran_full or status_text == 'RTI':
+            self._fallback_streak = 0 if ok else self._fallback_streak + 1
+        if not ok:
             self.failures += 1
             return self._hold(t_s, x, plan, (t_wall, t_cpu), remaining,
                               status=SolveStatus.FAILED,
@@ -530,8 +550,8 @@ class EndpointMpc:
         ubx[:nxs] = x0
         return lbx, ubx
 
-    def _solve_rti(self, a_init: NDArray, p: NDArray, lbg: NDArray, ubg: NDArray
-                   ) -> tuple[dict[str, Any] | None, NDArray | None, int, str]:
+    def _solve_rti(self, a_init: NDArray, p: NDArray, lbg: NDArray, ubg: NDArray,
+                   max_steps: int) -> tuple[dict[str, Any] | None, NDArray | None, int, str]:
         """Real-time iteration from the shifted previous solution (``gait_mpc.rti``).
 
         Returns ``(solution like nlpsol's or None, torques (N, 5), steps, status)``; ``None``
@@ -540,8 +560,7 @@ class EndpointMpc:
         then runs the full solver.
         """
         try:
-            res = self._rti.solve(a_init / ACC_SCALE, p, lbg, ubg,
-                                  max_steps=self.settings.rti_max_steps,
+            res = self._rti.solve(a_init / ACC_SCALE, p, lbg, ubg, max_steps=max_steps,
                                   tol=_FEASIBILITY_TOL)
         except RuntimeError:
             self.rti_fallbacks += 1
