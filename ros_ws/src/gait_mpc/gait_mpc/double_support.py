@@ -761,6 +761,9 @@ class DoubleSupportMpc:
         self._fallback_streak = 0
         self._presolving = False
         self._f_sw = model.f_swing_ankle
+        from gait_plant.integrator import FastFunction
+        self._fast_sw = FastFunction(model.f_swing_ankle)
+        self._heel_low: float | None = None
         self.solves = 0
         self.failures = 0
         self.deadline_misses = 0
@@ -770,6 +773,7 @@ class DoubleSupportMpc:
         """Forget warm start, presolves, previous torque and step (a new walk)."""
         self._nominal = {}
         self._fallback_streak = 0
+        self._heel_low = None
         self._prev: dict[str, Any] | None = None
         self._w_prev: NDArray[np.float64] | None = None
         self._stance: Stance | None = None
@@ -787,6 +791,7 @@ class DoubleSupportMpc:
         self._stance = Stance(plan.stance)
         self._x_start = x.copy()
         self.toe = self.ds.toe_point(x[:_NZ])
+        self._heel_low = None
 
     def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
         """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
@@ -797,7 +802,8 @@ class DoubleSupportMpc:
         """
         saved = (self._prev, self._w_prev, self._stance, self._step, self._x_start,
                  self.toe, self.solves, self.failures, self.deadline_misses,
-                 self.rti_fallbacks, self.rti_unconverged, self._fallback_streak)
+                 self.rti_fallbacks, self.rti_unconverged, self._fallback_streak,
+                 self._heel_low)
         self._prev, self._w_prev, self._stance, self._step = None, None, None, None
         self._fallback_streak = 0
         nominal = self._nominal.pop(plan.index, None)
@@ -812,7 +818,7 @@ class DoubleSupportMpc:
             self._presolving = False
             (self._prev, self._w_prev, self._stance, self._step, self._x_start, self.toe,
              self.solves, self.failures, self.deadline_misses, self.rti_fallbacks,
-             self.rti_unconverged, self._fallback_streak) = saved
+             self.rti_unconverged, self._fallback_streak, self._heel_low) = saved
         if result.held:   # IPOPT cannot solve this step: the walk starts without fallbacks
             self._fallback_streak = max(self._fallback_streak, FALLBACK_STREAK)
         return result
@@ -861,8 +867,8 @@ class DoubleSupportMpc:
         p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
                               delta=delta, w_prev=w_prev, weights=weights, mask=mask, ref=ref,
                               toe=self.toe)
-        lbg, ubg = ocp.bounds(delta=delta, h=h, knee=self._range(x, plan)[0],
-                              hip=self._range(x, plan)[1],
+        knee, hip = self._range(x, plan)
+        lbg, ubg = ocp.bounds(delta=delta, h=h, knee=knee, hip=hip,
                               ankle_low=self._ankle_low(t_s, tau, delta, x, plan))
         self.solves += 1
         sol: dict[str, Any] | None = None
@@ -984,10 +990,13 @@ class DoubleSupportMpc:
                    plan: StepPlan) -> NDArray[np.float64]:
         """Lowest trailing/swing ankle height at knots 1..N (m, relative to the stance ankle)."""
         s = self.settings
-        z_start = x[:_NZ] if self._x_start is None else self._x_start[:_NZ]
-        heel = self.ds.heel_floor(z_start, self.toe) - self.ds_settings.heel_tolerance_m
+        heel = self._heel_low
+        if heel is None:   # (per step: the start posture and the toe point are fixed)
+            z_start = x[:_NZ] if self._x_start is None else self._x_start[:_NZ]
+            heel = self.ds.heel_floor(z_start, self.toe) - self.ds_settings.heel_tolerance_m
+            self._heel_low = heel
         t_off = min(max(plan.t_toe_off_s, plan.t_start_s), plan.t_end_s)
-        y_T = float(self._f_sw(plan.zT)[1])
+        y_T = self._height(plan.zT)
         y0 = -s.ground_tolerance_m
         yT = min(0.0, y_T) - s.ground_tolerance_m
         span = max(plan.t_end_s - t_off, 1e-9)
@@ -996,9 +1005,12 @@ class DoubleSupportMpc:
                                 height_m=self.ds_settings.clearance_m or s.clearance_m,
                                 start=s.clearance_start, end=s.clearance_end)
         low = np.where(np.asarray(delta) > 0.5, heel, low)
-        y_now = float(self._f_sw(x[:_NZ])[1])
-        low[0] = min(low[0], y_now - s.ground_tolerance_m)
+        low[0] = min(low[0], self._height(x[:_NZ]) - s.ground_tolerance_m)
         return low
+
+    def _height(self, z: NDArray) -> float:
+        """Swing/trailing ankle height above the stance ankle (m) at posture ``z``."""
+        return float(self._fast_sw.call(z)[0][0, 1])
 
     def _shifted_controls(self, t_s: float, tau: NDArray, h: NDArray
                           ) -> tuple[NDArray, NDArray, NDArray]:
