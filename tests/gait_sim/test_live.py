@@ -237,10 +237,12 @@ def test_full_pipeline_live_run_streams_plant_state_and_writes_the_bag(tmp_path)
         thread = threading.Thread(target=run_client, daemon=True, args=(
             live.url, [PLANT_SEGMENT_ANGLES.name], result, ready),
             kwargs={'window_s': None, 'timeout_s': 60.0})
-        thread.start()
 
         def on_runtime(runtime: Any) -> None:
+            # (the client starts once the nodes are built: a first run may compile the
+            # MPC's functions for minutes first)
             live.attach(runtime)
+            thread.start()
             assert live.wait_for_subscriber(10.0), result.get('error')
 
         outcome = run_pipeline(RunRequest(out_dir=tmp_path / 'run', steps=2, paced=True),

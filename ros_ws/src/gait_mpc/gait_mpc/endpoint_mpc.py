@@ -57,12 +57,13 @@ _IPOPT_ACCEPTABLE = {'Solved_To_Acceptable_Level', 'Maximum_Iterations_Exceeded'
                      'Maximum_CpuTime_Exceeded', 'Maximum_WallTime_Exceeded',
                      'Search_Direction_Becomes_Too_Small'}
 _LIMITED = {'SOLVER_RET_LIMITED'}
-FALLBACK_STREAK = 1
+FALLBACK_STREAK = 3
 """After this many failed full solves in a row in control steps (or a failed presolve), the
 real-time iteration runs alone (one probe step per control step, from the cold guess when
 there is no plan; a failed one holds the last plan) until one succeeds: a controller that
 cannot follow the walk no longer pays a full solve on every control step (issue 15: an
-infeasible setting still runs in real time, every failure counted)."""
+infeasible setting still runs in real time, every failure counted). One was too few: a
+tracking walk fell after a single failed fallback."""
 _FEASIBILITY_TOL = 1e-4
 
 
