@@ -16,13 +16,13 @@ the run's description for the recorder's bag metadata (``mocap`` file name, ``ma
 The run clock is the runtime clock minus its value at construction; run time 0 is the first
 step's heel strike (mocap time ``schedule.t0_s``). After the window it publishes nothing.
 
-With ``phases='double-support'`` the published plans are the schedule's plans with boundary
-rates consistent with both contacts of double support
+With ``phases='double-support'`` (default) the published plans are the schedule's plans
+with boundary rates consistent with both contacts of double support
 (``gait_model.double_support.landing_plans``, mode ``double_support.landing``, default
 ``'braced'``): the captured heel strikes mapped through a rigid landing impact, using only
 boundary values (the capture's hip velocity and finite-difference rates at the heel
 strikes). The trailing foot is the one the plant and the MPC use
-(``gait_model.double_support.FOOT_PARAMETERS``). With ``'seed'`` (default) they are the
+(``gait_model.double_support.FOOT_PARAMETERS``). With ``'seed'`` they are the
 schedule's pinned-foot plans.
 
 A bad file or setting raises ``GaitInputError`` from the constructor (it is configuration,
