@@ -94,6 +94,7 @@ from gait_mpc.ocp import (
 )
 from gait_mpc.settings import MpcSettings
 from gait_mpc.targets import nominal_start_state, terminal_target
+from gait_plant.integrator import FastFunction
 
 __all__ = [
     'LANDINGS',
@@ -761,7 +762,6 @@ class DoubleSupportMpc:
         self._fallback_streak = 0
         self._presolving = False
         self._f_sw = model.f_swing_ankle
-        from gait_plant.integrator import FastFunction
         self._fast_sw = FastFunction(model.f_swing_ankle)
         self._heel_low: float | None = None
         self.solves = 0
@@ -920,7 +920,8 @@ class DoubleSupportMpc:
         else:
             v, violation, finite = solution_quality(sol, lbg, ubg)
         success = finite and success
-        unchecked = status_text in ('RTI_UNCHECKED', 'RTI_UNCONVERGED')
+        # (an 'RTI' iterate was checked row by row against its tolerances already)
+        unchecked = status_text in ('RTI', 'RTI_UNCHECKED', 'RTI_UNCONVERGED')
         usable = finite and (violation <= _FEASIBILITY_TOL or unchecked) and (
             success or status_text in _IPOPT_ACCEPTABLE or s.solver == 'sqp_rti' or unchecked)
         ok = usable and v is not None and sol is not None
@@ -1048,8 +1049,7 @@ class DoubleSupportMpc:
             return None, None, 0, 'RTI_EXCEPTION'
         excess = np.maximum(lbg - res.g, res.g - ubg)
         sol = {'x': res.x, 'g': res.g, 'f': res.f, 'lam_g': res.lam_g,
-               'lam_x': np.zeros(res.x.size),
-               'violation': float(np.max(np.maximum(excess - tol, 0.0), initial=0.0))}
+               'lam_x': np.zeros(res.x.size), 'violation': res.violation}
         if res.finite and res.qp_ok and np.all(excess <= tol):
             return sol, res.torques, res.steps, 'RTI'
         tolerance = np.where(self.ocp._kinds == 'torque', RTI_ACCEPTABLE_TORQUE,
