@@ -34,7 +34,8 @@ RUN pip3 install --break-system-packages \
       'ezc3d>=1.5,<2' \
       'tqdm>=4.66,<5' \
       'foxglove-sdk>=0.30,<0.31' \
-      'dask[distributed]>=2024.1,<2027'
+      'dask[distributed]>=2024.1,<2027' \
+      'threadpoolctl>=3.1,<4'
 
 RUN source /opt/ros/jazzy/setup.bash \
  && colcon build --symlink-install

@@ -81,6 +81,7 @@ from gait_contract.schedule import (
     quantise_plans,
     tick,
 )
+from gait_contract.threads import limit_blas_threads
 from gait_contract.timing import (
     REALTIME,
     TIMING_KEY,
@@ -188,6 +189,7 @@ class MpcNode:
     }
 
     def __init__(self, ctx: NodeContext) -> None:
+        limit_blas_threads()   # the loop's small linear algebra: one thread (gait_contract.threads)
         self._ctx = ctx
         self.phases = check_phases(ctx.parameter('phases'))
         self.timing = check_timing(ctx.parameter(TIMING_KEY))

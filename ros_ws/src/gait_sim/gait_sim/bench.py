@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 
 from gait_contract.errors import GaitInputError
+from gait_contract.threads import blas_threads, limit_blas_threads
 
 __all__ = ['BenchConfig', 'DEFAULT_TRIAL', 'PHASE_TRIAL', 'QUICK', 'REQUIRED_KEYS',
            'find_shared_trial', 'format_table', 'jsonable', 'machine_info', 'markdown_tables',
@@ -172,9 +173,7 @@ def machine_info() -> dict[str, Any]:
         'ipopt': _ipopt_version(),
         'do_mpc': _version('do-mpc'),
         'env': env,
-        'env_note': ('OPENBLAS_NUM_THREADS unset: numpy/MUMPS may start one BLAS thread per '
-                     'core' if env['OPENBLAS_NUM_THREADS'] is None else
-                     f'OPENBLAS_NUM_THREADS={env["OPENBLAS_NUM_THREADS"]}'),
+        'blas_threads': blas_threads(),   # after limit_blas_threads (gait_contract.threads)
         'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
     }
 
@@ -720,6 +719,7 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
         GaitInputError: a bad configuration, or ``out`` is not a writable file path.
     """
     _validate(config)
+    limit_blas_threads()   # as the MPC and plant nodes run (gait_contract.threads)
     if out is not None:
         out = Path(out)
         if out.is_dir():
