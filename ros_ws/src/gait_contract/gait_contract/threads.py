@@ -4,14 +4,20 @@ The MPC's real-time iteration solves KKT systems of about 60-100 unknowns and fo
 ``J J'`` products of that size on every control tick. A multi-threaded BLAS (NumPy's bundled
 OpenBLAS starts one thread per core) gains nothing at that size and loses a great deal as
 soon as another process has a core: its threads spin-wait for one another. Measured on the
-2-core machine with a build running on the other core (CMU 08_06, double support, two steps,
-lockstep): MPC solve p50 7.1 ms, 41 of 90 ticks over the 10 ms period, real-time factor 0.20
-with OpenBLAS' default 2 threads; p50 1.6 ms, no deadline missed, factor 3.1 with one thread.
+2-core machine (22 Dec 2026):
 
-``limit_blas_threads`` sets the limit for every BLAS library loaded in the process (through
-``threadpoolctl``, which also covers a BLAS loaded after NumPy's); the nodes that run the loop
-(MPC, plant) and ``gait-sim`` call it once at start-up. It is a process-wide setting, as the
-``OPENBLAS_NUM_THREADS`` environment variable would be, which a user may still set lower.
+* a build on the other core, CMU 08_06, double support, two steps, lockstep: MPC solve p50
+  7.1 ms, 41 of 90 ticks over the 10 ms period, real-time factor 0.20 with OpenBLAS' default
+  2 threads; p50 1.6 ms, no deadline missed, factor 3.1 with one thread;
+* one Gauss-Newton step of the real-time iteration (50 recorded steps of CMU 02_01 replayed,
+  the two settings alternated in one process): 732 against 721 us with the other core idle,
+  402 against 1081 us with one busy process on it.
+
+The ROS 2 graph runs five node processes on such a machine, so it is always in the second
+case. ``limit_blas_threads`` sets the limit, through ``threadpoolctl``, for every BLAS library
+loaded in the process when it is called; the nodes that run the loop (MPC, plant) call it in
+their constructors, after NumPy is loaded, and ``gait-sim bench`` before it measures. It is a
+process-wide setting, as ``OPENBLAS_NUM_THREADS=1`` would be; it never raises a lower limit.
 """
 
 from __future__ import annotations
