@@ -489,3 +489,27 @@ def test_a_controller_that_cannot_follow_stops_paying_for_full_solves(walk) -> N
     assert all(r.held for r in results)
     assert all(r.solver_status.startswith('RTI') for r in results)   # never IPOPT
     assert all(r.iterations <= 1 for r in results)                    # one probe step each
+
+
+def test_an_interior_point_solutions_multipliers_give_the_active_set(ipopt_instance) -> None:
+    """``guess_active`` from IPOPT's multipliers: the warm step then needs no QP solver."""
+    from gait_mpc.rti import GUESS_ACTIVE_TOL
+
+    tight, cap, rti = ipopt_instance
+    args = cap['args']
+    lam = np.asarray(tight._prev['lam_g'])[rti.rows]
+    u0 = _controls(tight.ocp, cap['x']) + 0.02
+    rti.warm_active_set = False
+    reference = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    rti._active[:] = 0
+    rti.guess_active(tight._prev['lam_g'])
+    held = np.abs(lam) > GUESS_ACTIVE_TOL
+    np.testing.assert_array_equal(rti._active != 0, held)
+    np.testing.assert_array_equal(rti._active[held], np.sign(lam[held]))
+    inequality = ~(args['lbg'][rti.rows] == args['ubg'][rti.rows])
+    assert np.count_nonzero(rti._active[inequality]) >= 1   # a guess with inequalities in it
+    rti.warm_active_set = True
+    calls, warm = rti.qp_calls, rti.warm_steps
+    step = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    assert rti.qp_calls == calls and rti.warm_steps == warm + 1
+    np.testing.assert_allclose(step.x, reference.x, atol=1e-5)

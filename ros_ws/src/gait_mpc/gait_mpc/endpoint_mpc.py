@@ -282,6 +282,9 @@ class EndpointMpc:
         if new_step:
             self._carry_previous_torque(plan)
             self._prev = self._nominal.get(plan.index)
+            if self._prev is not None and self._rti is not None:
+                # the last active set belongs to the last step: guess the presolve's
+                self._rti.guess_active(self._prev['lam_g'])
             self._step = plan.index
             self._stance = Stance(plan.stance)
             self._x_start = x.copy()

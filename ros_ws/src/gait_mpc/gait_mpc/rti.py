@@ -61,11 +61,14 @@ BACKTRACK: tuple[float, ...] = (0.5, 0.25, 0.125, 0.0625)
 """Step fractions ``_backtrack`` tries, in order."""
 
 _ACTIVE_TOL = 1e-9
+"""Multipliers above this are active rows; the warm step's feasibility tolerance."""
 ACTIVE_SET_CORRECTIONS = 3
 """How many times ``RtiSolver._warm_step`` corrects a wrong guess of the active set (adds the
 violated rows, drops the rows whose multiplier has the wrong sign) before it hands the QP to
 the QP solver; 0 = the last active set or the QP solver."""
-"""Multipliers above this are active rows; the warm step's feasibility tolerance."""
+GUESS_ACTIVE_TOL = 1e-3
+"""``RtiSolver.guess_active``: smallest multiplier magnitude (scaled rows) of an active row
+in an interior-point solution, whose inactive rows keep multipliers of about 1e-6."""
 
 
 @dataclass(frozen=True)
@@ -188,6 +191,17 @@ class RtiSolver:
         function (``_backtrack``); False: full steps only."""
         self.line_searches = 0
         """Steps shortened by ``_backtrack``."""
+
+    def guess_active(self, lam_g: NDArray[np.float64], tol: float = GUESS_ACTIVE_TOL) -> None:
+        """Take the working-set guess from a solution's multipliers ``lam_g`` (all rows).
+
+        For a new problem whose last active set belongs to another one (a new step): the
+        rows whose multiplier exceeds ``tol`` in magnitude, with its sign (CasADi's: > 0 upper
+        bound). An interior-point solution's inactive rows keep small multipliers, hence
+        the tolerance; a wrong guess only costs the corrections or the QP solver.
+        """
+        lam = np.asarray(lam_g, dtype=float).reshape(-1)[self.rows]
+        self._active = np.where(np.abs(lam) > tol, np.sign(lam), 0).astype(np.int8)
 
     def _warm_step(self, u: NDArray[np.float64], p: NDArray[np.float64], lbc: NDArray,
                    ubc: NDArray, equality: NDArray[np.bool_]
