@@ -25,7 +25,7 @@ from gait_contract.topics import (
     Topic,
 )
 from gait_record.bag import BagExistsError, bag_metadata, read_bag
-from gait_record.recorder_node import RecorderNode, parse_metadata_json
+from gait_record.recorder_node import RECORDER_DEPTH, RecorderNode, parse_metadata_json
 from gait_record.schemas import encode_record
 
 
@@ -36,6 +36,7 @@ class FakeContext:
         self.name = RecorderNode.NAME
         self.params = {**RecorderNode.PARAMETERS, **overrides}
         self.raw: dict[str, Callable[[bytes, int], None]] = {}
+        self.raw_topics: dict[str, Topic] = {}
         self.decoded: dict[str, Callable[[Any], None]] = {}
         self.published: list[tuple[str, Any]] = []
         self.wall_timers: list[Callable[[], None]] = []
@@ -61,6 +62,7 @@ class FakeContext:
     def create_raw_subscription(self, topic: Topic, callback: Callable[[bytes, int], None]) -> None:
         assert topic.name not in self.raw
         self.raw[topic.name] = callback
+        self.raw_topics[topic.name] = topic
 
     def create_timer(self, period_s: float, callback: Any) -> None:
         raise AssertionError('the recorder needs no sim-time timer')
@@ -169,3 +171,16 @@ def test_parse_metadata_json() -> None:
     assert parse_metadata_json('') == {}
     assert parse_metadata_json('{"a": "x", "b": 1.5, "c": {"d": [1]}}') == {
         'a': 'x', 'b': '1.5', 'c': '{"d": [1]}'}
+
+
+def test_subscribes_every_topic_with_a_deep_history(tmp_path: Path) -> None:
+    """A recorder the scheduler starves must not lose messages: its readers keep 10 s."""
+    ctx = FakeContext(output_dir=str(tmp_path / 'bag'))
+    RecorderNode(ctx)
+    assert set(ctx.raw_topics) == {t.name for t in ALL_TOPICS}
+    for topic in ALL_TOPICS:
+        mine = ctx.raw_topics[topic.name]
+        assert mine.msg_type == topic.msg_type
+        assert mine.qos.depth >= max(topic.qos.depth, RECORDER_DEPTH)
+        assert (mine.qos.reliable, mine.qos.transient_local) == (
+            topic.qos.reliable, topic.qos.transient_local)   # compatible with the publisher

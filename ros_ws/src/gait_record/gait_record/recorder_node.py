@@ -38,7 +38,8 @@ from gait_contract.topics import (
 )
 from gait_record.bag import DEFAULT_CHUNK_SIZE, BagWriter
 
-__all__ = ['RecorderNode', 'parse_metadata_json', 'run_metadata']
+__all__ = ['RECORDER_DEPTH', 'RecorderNode', 'parse_metadata_json', 'recording_topic',
+           'run_metadata']
 
 
 def run_metadata(node: str, values: Mapping[str, str]) -> dict[str, str]:
@@ -88,6 +89,18 @@ def parse_metadata_json(text: str) -> dict[str, str]:
     }
 
 
+RECORDER_DEPTH = 1000
+"""History depth of the recorder's subscriptions: 10 s of a 100 Hz topic. The subscriber
+chooses its own depth (KEEP_LAST is local to it), and with the publishers' 10 a recorder
+that the scheduler starves (it runs at nice 19 in realtime timing) lost messages: 16 of 112
+plant states and 116 of 222 diagnostics on one launch of CMU 02_01."""
+
+
+def recording_topic(topic: Topic) -> Topic:
+    """``topic`` as the recorder subscribes to it: its QoS with ``RECORDER_DEPTH``."""
+    return topic._replace(qos=topic.qos._replace(depth=max(topic.qos.depth, RECORDER_DEPTH)))
+
+
 class RecorderNode:
     """Records every contract topic into ``output_dir`` (a new rosbag2 directory).
 
@@ -127,7 +140,7 @@ class RecorderNode:
         self._warned = False
         for topic in ALL_TOPICS:
             self._writer.add_topic(topic)
-            ctx.create_raw_subscription(topic, self._callback(topic))
+            ctx.create_raw_subscription(recording_topic(topic), self._callback(topic))
         ctx.create_subscription(RUN_STATUS, self._on_status)
         ctx.create_subscription(READY, self._on_ready)
         self._pub_ready = ctx.create_publisher(READY)
