@@ -15,6 +15,7 @@ from gait_mocap.bvh import bvh_to_trial, parse_bvh, read_bvh
 from gait_mocap.events import detect_gait_events, swing_knee_flexion_peaks
 from gait_mocap.segments import sagittal_kinematics
 from gait_mocap.steps import (
+    double_support_travel,
     model_hip_velocity,
     pinned_stance_rates,
     plan_steps,
@@ -184,3 +185,27 @@ def test_c3d_straight_knees_keep_rates_physiological(c3d_dir: Path) -> None:
                     fd = coordinates_from_segments(kin.rates[frame], plan.stance)
                     assert dz[1] - dz[3] == pytest.approx(fd[1] - fd[3])
                     assert e < 0.8
+
+
+def test_double_support_travel_is_each_points_forward_motion(cmu: list) -> None:
+    """Stance ankle and trailing toe moved by known amounts between heel strike and toe off."""
+    import dataclasses
+
+    _, kin, events = cmu[0]
+    schedule = plan_steps(kin, events, thigh_length_m=LA, shin_length_m=LB)
+    plan = schedule.plans[0]
+    stance = plan.stance.label
+    trailing = 'left' if stance == 'right' else 'right'
+    t = kin.times_s
+    points = dict(kin.points)
+    points[f'{stance}_ankle'] = np.column_stack([0.4 * t, np.full_like(t, 0.1)])   # 0.4 m/s
+    points[f'{trailing}_toe'] = np.column_stack([np.full_like(t, -0.3), 0.02 * t])  # still
+    moved = dataclasses.replace(kin, points=points)
+    ankle, toe = double_support_travel(moved, plan, schedule.t0_s)
+    ds = plan.t_toe_off_s - plan.t_start_s
+    assert ds > 0.05
+    assert ankle == pytest.approx(0.4 * ds, abs=1e-9)
+    assert toe == pytest.approx(0.0, abs=1e-12)
+    # on the capture itself the stance foot moves forward, less than a foot length
+    ankle, toe = double_support_travel(kin, plan, schedule.t0_s)
+    assert 0.0 < ankle < 0.2 and -0.05 < toe < 0.2

@@ -65,7 +65,7 @@ def inspect_report(path: Path, *, unit: str | None = None, thigh_length_m: float
     """
     from gait_mocap.events import swing_knee_flexion_peaks
     from gait_mocap.playback import load_kinematics, walking_warnings
-    from gait_mocap.steps import plan_steps
+    from gait_mocap.steps import double_support_travel, plan_steps
 
     kin, events = load_kinematics(path, unit=unit)
     la = thigh_length_m or kin.thigh_length_m
@@ -84,6 +84,10 @@ def inspect_report(path: Path, *, unit: str | None = None, thigh_length_m: float
             'swing_ankle_height_m': [round(float(h0), 4), round(float(h1), 4)],
             'boundary_method': list(method),
             'hip_velocity_error_m_s': [round(float(e), 4) for e in err],
+            'double_support_travel_m': {
+                k: round(v, 4) for k, v in zip(('stance_ankle', 'trailing_toe'),
+                                               double_support_travel(kin, plan, schedule.t0_s),
+                                               strict=True)},
         })
     return {
         'file': path.name,
@@ -137,12 +141,14 @@ def _print_text(rep: dict[str, Any]) -> None:
     print(f'steps     {len(rep["steps"])} (swing-ankle height above the stance ankle with thigh '
           f'{lengths["thigh"]:.3f} m, shin {lengths["shin"]:.3f} m)', file=out)
     print('          #  stance  start_s  duration_s  toe_off_s  ankle_h_start_cm  ankle_h_end_cm'
-          '  boundary_rates', file=out)
+          '  boundary_rates  ds_travel_cm (stance ankle/trailing toe)', file=out)
     for s in rep['steps']:
         h0, h1 = s['swing_ankle_height_m']
+        travel = s['double_support_travel_m']
         print(f'          {s["index"]:<2} {s["stance"]:<7} {s["t_start_s"]:7.3f}  '
               f'{s["duration_s"]:10.3f}  {s["t_toe_off_s"]:9.3f}  {100 * h0:16.1f}  '
-              f'{100 * h1:14.1f}  {"/".join(s["boundary_method"])}', file=out)
+              f'{100 * h1:14.1f}  {"/".join(s["boundary_method"]):<14}  '
+              f'{100 * travel["stance_ankle"]:.1f}/{100 * travel["trailing_toe"]:.1f}', file=out)
     print('angles    segment        min_deg  max_deg  p2p_deg', file=out)
     for name, r in rep['angles_deg'].items():
         print(f'          {name:<13} {r["min"]:8.1f} {r["max"]:8.1f} {r["p2p"]:8.1f}', file=out)

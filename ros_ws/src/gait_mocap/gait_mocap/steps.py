@@ -63,6 +63,7 @@ __all__ = [
     'KNEE_RATE_MARGIN',
     'StepSchedule',
     'captured_boundary_plans',
+    'double_support_travel',
     'find_steps',
     'model_hip_velocity',
     'pinned_stance_rates',
@@ -183,6 +184,28 @@ def swing_ankle_height(z: NDArray[np.float64], thigh_length_m: float,
     """Swing-ankle height above the pinned stance ankle (m) for model coordinates (..., 5)."""
     return (thigh_length_m * (np.cos(z[..., 1]) - np.cos(z[..., 2]))
             + shin_length_m * (np.cos(z[..., 3]) - np.cos(z[..., 4])))
+
+
+def double_support_travel(kin: SagittalKinematics, plan: StepPlan,
+                          t0_s: float) -> tuple[float, float]:
+    """How far the captured feet move along the progression in a step's double support (m).
+
+    Returns ``(stance ankle, trailing toe)``: each point's forward travel from the step's
+    start (heel strike) to its toe off, on the trial clock ``plan.t_* + t0_s``. The
+    double-support model holds both still (the stance ankle pinned, the trailing toe on its
+    contact point), so this is what a capture asks of it that it cannot do: the heel rocker
+    of a real stance foot, and a retargeted skeleton's foot skating (``docs/speeds.md``:
+    3.8-6.7 cm stance-ankle travel on the C3D gait-lab walks, 8-10 cm on the CMU ones).
+    """
+    stance = plan.stance.label
+    trailing = 'left' if stance == 'right' else 'right'
+    times = np.array([plan.t_start_s, plan.t_toe_off_s]) + t0_s
+
+    def travel(point: str) -> float:
+        x = np.interp(times, kin.times_s, kin.points[point][:, 0])
+        return float(x[1] - x[0])
+
+    return travel(f'{stance}_ankle'), travel(f'{trailing}_toe')
 
 
 def find_steps(kin: SagittalKinematics, events: GaitEvents) -> tuple[list[_Step], list[str]]:
