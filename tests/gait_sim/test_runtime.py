@@ -487,6 +487,28 @@ def test_messages_are_real_rosbags_messages_and_raw_subscribers_get_their_cdr() 
                for name, m, _ in seen if name == PING.name)
 
 
+def test_an_observer_of_some_topics_sees_those_only_and_builds_no_other_message() -> None:
+    rt = LocalRuntime()
+    every: list[str] = []
+    states: list[str] = []
+    built: list[str] = []
+    rt.add_node(Ping)
+    real = rt._to_message
+
+    def counting(record: Any, msg_type: str, types: Any) -> Any:
+        built.append(msg_type)
+        return real(record, msg_type, types)
+
+    rt._to_message = counting
+    rt.observe(lambda topic, msg, ns: states.append(topic.name), topics=(STATE.name,))
+    rt.run(0.2)
+    assert states == [STATE.name, STATE.name]
+    assert set(built) == {JOINT_STATE}       # the pings (no subscriber) were never built
+    rt.observe(lambda topic, msg, ns: every.append(topic.name))
+    rt.run(0.4)
+    assert {PING.name, STATE.name} <= set(every) and states.count(STATE.name) == 4
+
+
 def test_one_encoding_per_message_for_all_raw_subscribers_and_bad_records_raise() -> None:
     got: list[tuple[str, bytes]] = []
 

@@ -26,6 +26,7 @@ from gait_contract.schedule import (
     run_mode_label,
 )
 from gait_contract.timing import LOCKSTEP, TIMING_KEY, TIMINGS, check_timing
+from gait_contract.topics import RUN_STATUS
 
 __all__ = ['RunOutcome', 'RunRequest', 'build_parameters', 'run_mode_label', 'run_pipeline']
 
@@ -220,7 +221,7 @@ def run_pipeline(
                 recorder.set_metadata(key, value)
             if on_runtime is not None:
                 on_runtime(runtime)
-            runtime.observe(_end_when_fallen(runtime))
+            runtime.observe(_end_when_fallen(runtime), topics=(RUN_STATUS.name,))
             stats = _run_with_progress(runtime, until_s, progress)
             recorder.set_metadata('realtime_factor', repr(stats.realtime_factor))
             recorder.set_metadata('startup_wall_s', repr(stats.startup_wall_s))
@@ -240,8 +241,6 @@ def run_pipeline(
 
 def _end_when_fallen(runtime: Any) -> Callable[[Any, Any, int], None]:
     """An observer that ends the run once the plant says the walk fell."""
-    from gait_contract.topics import RUN_STATUS
-
     def observe(topic: Any, msg: Any, _ns: int) -> None:
         if topic.name == RUN_STATUS.name and msg.status and msg.status[0].message == 'fell':
             runtime.end_run()

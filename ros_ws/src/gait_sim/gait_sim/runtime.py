@@ -54,7 +54,7 @@ import logging
 import math
 import time
 from collections import deque
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Collection, Mapping
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -364,7 +364,8 @@ class LocalRuntime:
         self._chain_period_s: float | None = None
         self._stats: dict[CallbackKey, CallbackStats] = {}
         self._log_counts: dict[tuple[str, str], int] = {}
-        self._observers: list[Callable[[Topic, Any, int], None]] = []
+        self._observers: list[tuple[Callable[[Topic, Any, int], None],
+                                    frozenset[str] | None]] = []
         self._observed: list[_Message] = []
         self._wall_s = 0.0
         self._run_wall0 = 0.0
@@ -453,14 +454,17 @@ class LocalRuntime:
         self._drain()
         return node
 
-    def observe(self, callback: Callable[[Topic, Any, int], None]) -> None:
+    def observe(self, callback: Callable[[Topic, Any, int], None],
+                topics: Collection[str] | None = None) -> None:
         """Call ``callback(topic, ros_message, publish_ns)`` for every message published.
 
         For tools and tests: sees the real message objects, in publish order, right after the
         publishing callback returns and before any subscriber gets them; its time is not
-        counted in any callback's statistics.
+        counted in any callback's statistics. ``topics`` (names) limits it to those topics,
+        and only their messages are built for it (building every message for an observer of
+        one topic took 7 % of a double-support walk's wall time).
         """
-        self._observers.append(callback)
+        self._observers.append((callback, None if topics is None else frozenset(topics)))
 
     def run(
         self, until_s: float, *, progress: Callable[[float], None] | None = None
@@ -713,9 +717,10 @@ class LocalRuntime:
     def _notify(self) -> None:
         observed, self._observed = self._observed, []
         for message in observed:
-            msg = message.msg(self)
-            for observer in self._observers:
-                observer(message.topic, msg, message.stamp_ns)
+            name = message.topic.name
+            for observer, topics in self._observers:
+                if topics is None or name in topics:
+                    observer(message.topic, message.msg(self), message.stamp_ns)
 
     def _drain(self) -> None:
         queue = self._queue
