@@ -13,10 +13,13 @@ soon as another process has a core: its threads spin-wait for one another. Measu
   the two settings alternated in one process): 732 against 721 us with the other core idle,
   402 against 1081 us with one busy process on it.
 
-The ROS 2 graph runs five node processes on such a machine, so it is always in the second
-case. ``limit_blas_threads`` sets the limit, through ``threadpoolctl``, for every BLAS library
-loaded in the process when it is called; the nodes that run the loop (MPC, plant) call it in
-their constructors, after NumPy is loaded, and ``gait-sim bench`` before it measures. It is a
+The launch file already starts every node with ``OPENBLAS_NUM_THREADS=1``
+(``gait_bringup``'s ``SINGLE_THREADED``); this covers the other ways in: ``gait-sim run`` and
+``batch`` (the in-process runtime), ``gait-sim bench`` and ``ros2 run``.
+
+``limit_blas_threads`` sets the limit, through ``threadpoolctl``, for every BLAS library loaded
+in the process when it is called; the nodes that run the loop (MPC, plant) call it in their
+constructors, after NumPy is loaded, and ``gait-sim bench`` before it measures. It is a
 process-wide setting, as ``OPENBLAS_NUM_THREADS=1`` would be; it never raises a lower limit.
 """
 
