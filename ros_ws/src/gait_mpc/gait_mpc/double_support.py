@@ -624,6 +624,9 @@ class PhaseOcp:
         Hessian ``J' J``)."""
         self._kinds = np.array(kinds)
         self.n_g = int(sum(int(gi.shape[0]) for gi in g))
+        self._bound_rows = {kind: np.flatnonzero(self._kinds == kind)
+                            for kind in ('force', 'knot')}
+        self._bounds0 = self._fixed_bounds()
         self._nlp = {'x': v, 'p': p, 'f': cost, 'g': ca.vertcat(*g)}
         self.f_torques = ca.Function('torques', [v, p], [ca.horzcat(*torques).T])
         self.f_toe_forces = ca.Function('toe_forces', [v, p], [ca.horzcat(*forces).T])
@@ -685,6 +688,24 @@ class PhaseOcp:
                 'warm_start_mult_bound_push': 1e-6, 'mu_strategy': 'monotone'})
         return 'ipopt', opts
 
+    def _fixed_bounds(self) -> tuple[NDArray, NDArray]:
+        """``(lbg, ubg)`` of the rows that are the same on every control step.
+
+        The torque and stance-ankle reaction rows (the dynamics rows are 0); ``bounds`` fills
+        in the rest.
+        """
+        n = self.layout.knots
+        lbg = np.zeros(self.n_g)
+        ubg = np.zeros(self.n_g)
+        tq = self._kinds == 'torque'
+        lbg[tq] = np.tile(self.torque_lo / self.torque_scale, n)
+        ubg[tq] = np.tile(self.torque_hi / self.torque_scale, n)
+        ubg[self._kinds == 'force'] = np.inf
+        sf = self._kinds == 'stance_force'
+        lbg[sf] = 0.0 if self.ds_settings.stance_unilateral else -np.inf
+        ubg[sf] = np.inf
+        return lbg, ubg
+
     def bounds(self, *, delta: NDArray, h: NDArray, knee: tuple[float, float],
                hip: tuple[float, float], ankle_low: NDArray) -> tuple[NDArray, NDArray]:
         """``(lbg, ubg)``: double-support rows active where ``delta_k = 1`` and ``h_k > 0``.
@@ -697,20 +718,9 @@ class PhaseOcp:
             ankle_low: lowest trailing/swing ankle height at knots 1..N (m), shape (N,).
         """
         n = self.layout.knots
-        lbg = np.zeros(self.n_g)
-        ubg = np.zeros(self.n_g)
-        tq = self._kinds == 'torque'
-        lbg[tq] = np.tile(self.torque_lo / self.torque_scale, n)
-        ubg[tq] = np.tile(self.torque_hi / self.torque_scale, n)
+        lbg, ubg = (b.copy() for b in self._bounds0)
         active = (np.asarray(delta) > 0.5) & (np.asarray(h) > 1e-9)
-        fo = self._kinds == 'force'
-        f_lo = np.where(active[:, None], 0.0, -np.inf) * np.ones((n, 3))
-        lbg[fo] = f_lo.reshape(-1)
-        ubg[fo] = np.inf
-        sf = self._kinds == 'stance_force'
-        lbg[sf] = 0.0 if self.ds_settings.stance_unilateral else -np.inf
-        ubg[sf] = np.inf
-        kn = self._kinds == 'knot'
+        lbg[self._bound_rows['force']] = np.repeat(np.where(active, 0.0, -np.inf), 3)
         lo = np.empty((n, self.N_KNOT_G))
         hi = np.empty((n, self.N_KNOT_G))
         lo[:, 0:2] = np.where(active[:, None], 0.0, -np.inf)
@@ -718,8 +728,9 @@ class PhaseOcp:
         lo[:, 2:4], hi[:, 2:4] = knee
         lo[:, 4:6], hi[:, 4:6] = hip
         lo[:, 6], hi[:, 6] = np.asarray(ankle_low), np.inf
-        lbg[kn] = lo.reshape(-1)
-        ubg[kn] = hi.reshape(-1)
+        knot = self._bound_rows['knot']
+        lbg[knot] = lo.reshape(-1)
+        ubg[knot] = hi.reshape(-1)
         return lbg, ubg
 
     # The same first-state bounds as the single-support OCP (layout.NXS, torque_scale).
@@ -809,6 +820,8 @@ class DoubleSupportMpc:
         self._step: int | None = None
         self._x_start: NDArray[np.float64] | None = None
         self.toe = np.zeros(2)
+        self._led: tuple[StepPlan | None, StepPlan | None] = (None, None)
+        """The last plan given to ``solve`` and it with the toe-off lead applied."""
 
     def _new_step(self, x: NDArray, plan: StepPlan) -> None:
         if self._w_prev is not None and self._stance is not None and \
@@ -870,8 +883,12 @@ class DoubleSupportMpc:
             raise ValueError('state must be 10 finite values [z, dz]')
         lead = self.ds_settings.toe_off_lead_s
         if lead > 0:
-            plan = dataclasses.replace(
-                plan, t_toe_off_s=max(plan.t_start_s, plan.t_toe_off_s - lead))
+            given, led = self._led
+            if plan is not given:   # (the same plan object on every tick of a step)
+                led = dataclasses.replace(
+                    plan, t_toe_off_s=max(plan.t_start_s, plan.t_toe_off_s - lead))
+                self._led = (plan, led)
+            plan = led
         if plan.index != self._step:
             self._new_step(x, plan)
         remaining = plan.t_end_s - t_s
