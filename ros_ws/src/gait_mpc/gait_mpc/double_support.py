@@ -77,6 +77,7 @@ from gait_mpc._params import flatten, parameters_of, values_from
 from gait_mpc.closed_loop import ClosedLoopResult, StepEnd
 from gait_mpc.endpoint_mpc import (
     FALLBACK_STREAK,
+    Presolving,
     SolveResult,
     clearance_profile,
     hermite_accelerations,
@@ -740,7 +741,7 @@ class PhaseOcp:
 # ------------------------------------------------------------------------------------------
 # The controller
 # ------------------------------------------------------------------------------------------
-class DoubleSupportMpc:
+class DoubleSupportMpc(Presolving):
     """End-point NMPC with the phase of each step (double support, then single support).
 
     Args:
@@ -760,6 +761,13 @@ class DoubleSupportMpc:
     The toe point of each step is computed from the state at the step's first solve
     (``DoubleSupportModel.toe_point``), the same rule the plant uses at heel strike.
     """
+
+    _LOOP_STATE: ClassVar[tuple[str, ...]] = (
+        '_prev', '_w_prev', '_stance', '_step', '_x_start', 'toe', 'solves', 'failures',
+        'deadline_misses', 'rti_fallbacks', 'rti_unconverged', '_fallback_streak',
+        '_heel_low')
+    """What ``prepare`` leaves as it was (``Presolving``); it uses the plan and the toe point
+    of ``x_start`` only."""
 
     def __init__(self, model: Any, settings: MpcSettings,
                  ds_settings: DoubleSupportSettings | None = None,
@@ -837,36 +845,6 @@ class DoubleSupportMpc:
         self._x_start = x.copy()
         self.toe = self.ds.toe_point(x[:_NZ])
         self._heel_low = None
-
-    def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
-        """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
-
-        As ``EndpointMpc.prepare``: with it the step's first control step is a real-time
-        iteration from this solution instead of a cold IPOPT solve. Uses only the plan (and
-        the toe point of ``x_start``); does not count as a solve.
-        """
-        saved = (self._prev, self._w_prev, self._stance, self._step, self._x_start,
-                 self.toe, self.solves, self.failures, self.deadline_misses,
-                 self.rti_fallbacks, self.rti_unconverged, self._fallback_streak,
-                 self._heel_low)
-        self._prev, self._w_prev, self._stance, self._step = None, None, None, None
-        self._fallback_streak = 0
-        nominal = self._nominal.pop(plan.index, None)
-        self._presolving = True
-        try:
-            result = self.solve(plan.t_start_s, x_start, plan)
-            if not result.held and self._prev is not None:
-                self._nominal[plan.index] = self._prev
-            elif nominal is not None:
-                self._nominal[plan.index] = nominal
-        finally:
-            self._presolving = False
-            (self._prev, self._w_prev, self._stance, self._step, self._x_start, self.toe,
-             self.solves, self.failures, self.deadline_misses, self.rti_fallbacks,
-             self.rti_unconverged, self._fallback_streak, self._heel_low) = saved
-        if result.held:   # IPOPT cannot solve this step: the walk starts without fallbacks
-            self._fallback_streak = max(self._fallback_streak, FALLBACK_STREAK)
-        return result
 
     def solve(self, t_s: float, x: NDArray[np.float64], plan: StepPlan) -> SolveResult:
         """One control step from the measured state ``x`` (10,) to the end of ``plan``.

@@ -20,7 +20,7 @@ import math
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, ClassVar
 
 import casadi as ca
 import numpy as np
@@ -45,7 +45,7 @@ from gait_mpc.ocp import (
 )
 from gait_mpc.settings import MpcSettings
 
-__all__ = ['EndpointMpc', 'ReferenceFn', 'SolveResult', 'clearance_profile',
+__all__ = ['EndpointMpc', 'Presolving', 'ReferenceFn', 'SolveResult', 'clearance_profile',
            'hermite_accelerations']
 
 ReferenceFn = Callable[[NDArray[np.float64], StepPlan], NDArray[np.float64]]
@@ -138,7 +138,47 @@ def clearance_profile(s: NDArray[np.float64], *, y0: float, yT: float, height_m:
     return base + height_m * np.sin(np.pi * u) ** 2
 
 
-class EndpointMpc:
+class Presolving:
+    """``prepare``: a step solved once before it starts, kept as its warm start.
+
+    For a controller with ``solve(t_s, x, plan)``, the warm start ``_prev`` of the step being
+    solved, ``_nominal`` (step index -> presolved ``_prev``), ``_fallback_streak`` and the
+    ``_presolving`` flag. ``_LOOP_STATE`` names the attributes of the running walk that a
+    presolve must leave as they were (the step, its warm start, counters).
+    """
+
+    _LOOP_STATE: ClassVar[tuple[str, ...]]
+
+    def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
+        """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
+
+        The first solve of a step otherwise starts cold (many more iterations). Calling this
+        for every step before the walk (with the nominal start state, e.g.
+        ``gait_mpc.targets.nominal_start_state``) moves that work out of the control loop;
+        it uses only the plan and does not count as a solve.
+        """
+        mpc: Any = self
+        saved = {name: getattr(mpc, name) for name in self._LOOP_STATE}
+        mpc._prev, mpc._w_prev, mpc._stance, mpc._step = None, None, None, None
+        mpc._fallback_streak = 0
+        nominal = mpc._nominal.pop(plan.index, None)
+        mpc._presolving = True
+        try:
+            result = mpc.solve(plan.t_start_s, x_start, plan)
+            if not result.held and mpc._prev is not None:
+                mpc._nominal[plan.index] = mpc._prev
+            elif nominal is not None:
+                mpc._nominal[plan.index] = nominal
+        finally:
+            mpc._presolving = False
+            for name, value in saved.items():
+                setattr(mpc, name, value)
+        if result.held:   # the full solver cannot solve this step: no fallbacks at first
+            mpc._fallback_streak = max(mpc._fallback_streak, FALLBACK_STREAK)
+        return result
+
+
+class EndpointMpc(Presolving):
     """The end-point NMPC: problem and solver built once, ``solve`` per control step.
 
     Args:
@@ -149,6 +189,10 @@ class EndpointMpc:
             ``settings.w_tracking > 0``. Without it the analytic ballistic reference of each
             step is built (``gait_reference``) when ``tracking_reference='ballistic'``.
     """
+
+    _LOOP_STATE: ClassVar[tuple[str, ...]] = (
+        '_prev', '_w_prev', '_stance', '_step', '_y_start', '_x_start', '_step_constants',
+        'solves', 'failures', 'deadline_misses', 'rti_fallbacks', '_fallback_streak')
 
     def __init__(self, model: Any, settings: MpcSettings,
                  reference: ReferenceFn | None = None) -> None:
@@ -215,36 +259,6 @@ class EndpointMpc:
         self._x_start: NDArray[np.float64] | None = None
         self._step_constants: dict[str, Any] = {}
         self._fallback_streak = 0
-
-    def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
-        """Solve ``plan`` once from ``x_start`` at its start, off-line, as a warm start.
-
-        The first solve of a step otherwise starts cold (many more iterations). Calling this
-        for every step before the walk (with the nominal start state, e.g.
-        ``gait_mpc.targets.nominal_start_state``) moves that work out of the control loop;
-        it uses only the plan and does not count as a solve.
-        """
-        saved = (self._prev, self._w_prev, self._stance, self._step, self._y_start,
-                 self._x_start, self._step_constants, self.solves, self.failures,
-                 self.deadline_misses, self.rti_fallbacks, self._fallback_streak)
-        self._prev, self._w_prev, self._stance, self._step = None, None, None, None
-        self._fallback_streak = 0
-        nominal = self._nominal.pop(plan.index, None)
-        self._presolving = True
-        try:
-            result = self.solve(plan.t_start_s, x_start, plan)
-            if not result.held and self._prev is not None:
-                self._nominal[plan.index] = self._prev
-            elif nominal is not None:
-                self._nominal[plan.index] = nominal
-        finally:
-            self._presolving = False
-            (self._prev, self._w_prev, self._stance, self._step, self._y_start,
-             self._x_start, self._step_constants, self.solves, self.failures,
-             self.deadline_misses, self.rti_fallbacks, self._fallback_streak) = saved
-        if result.held:   # the full solver cannot solve this step: no fallbacks at first
-            self._fallback_streak = max(self._fallback_streak, FALLBACK_STREAK)
-        return result
 
     def _carry_previous_torque(self, plan: StepPlan) -> None:
         if self._w_prev is not None and self._stance is not None and \
