@@ -60,3 +60,35 @@ def test_step_plan_from_array_refuses_what_no_step_can_be(index, value):
     arr[index] = value
     with pytest.raises(ValueError):
         StepPlan.from_array(arr)
+
+
+def test_decode_plan_round_trips_and_rejects_malformed_records() -> None:
+    from gait_contract.schedule import decode_plan
+
+    plan = StepPlan(2, Stance.LEFT, 0.5, 0.55, 0.65, np.arange(5.0), np.ones(5), np.zeros(5),
+                    np.full(5, -1.0))
+    back = decode_plan(plan.to_record())
+    assert back.index == 2 and back.stance == Stance.LEFT and back.t_toe_off_s == 0.65
+    np.testing.assert_array_equal(back.zT, plan.zT)
+    for bad in (object(), MultiArrayRecord.flat(layouts.TORQUE_COMMAND, np.zeros(6))):
+        with pytest.raises(ValueError):
+            decode_plan(bad)
+
+
+def test_warn_once_counts_every_input_and_logs_each_kind_once() -> None:
+    from gait_contract.node_api import WarnOnce
+
+    class Ctx:
+        logs: list[tuple[str, str]] = []
+
+        def log(self, level: str, message: str) -> None:
+            self.logs.append((level, message))
+
+    ctx = Ctx()
+    warn = WarnOnce(ctx)  # type: ignore[arg-type]
+    warn('plan', 'first')
+    warn('plan', 'second')
+    warn(('state', 3), 'third')
+    warn('stale', 'skipped, not malformed', count=False)
+    assert warn.count == 3
+    assert ctx.logs == [('warn', 'first'), ('warn', 'third'), ('warn', 'skipped, not malformed')]

@@ -9,12 +9,12 @@ messages. Nodes never exit on bad input: they log, count it and keep going.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Hashable, Mapping
 from typing import Any, ClassVar, Protocol
 
 from gait_contract.topics import Topic
 
-__all__ = ['GaitNode', 'NodeContext', 'Publisher']
+__all__ = ['GaitNode', 'NodeContext', 'Publisher', 'WarnOnce']
 
 
 class Publisher(Protocol):
@@ -87,3 +87,25 @@ class GaitNode(Protocol):
 
     def close(self) -> None:
         """Release resources (flush files); idempotent."""
+
+
+class WarnOnce:
+    """A node's ignored inputs: each one counted, each kind logged once as a warning.
+
+    ``warn = WarnOnce(ctx)``; ``warn(key, message)`` counts one ignored input and logs
+    ``message`` the first time ``key`` is seen; ``count=False`` logs without counting (an
+    input that was not malformed, only not used). ``count``: the inputs ignored so far.
+    """
+
+    def __init__(self, ctx: NodeContext) -> None:
+        self._ctx = ctx
+        self._seen: set[Hashable] = set()
+        self.count = 0
+
+    def __call__(self, key: Hashable, message: str, *, count: bool = True) -> None:
+        """Count one ignored input (unless ``count`` is false); warn once per ``key``."""
+        if count:
+            self.count += 1
+        if key not in self._seen:
+            self._seen.add(key)
+            self._ctx.log('warn', message)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import dataclasses
 import math
 from collections.abc import Iterable, Sequence
+from typing import Any
 
 from gait_contract.errors import ConfigError
 from gait_contract.records import StepPlan
@@ -25,6 +26,7 @@ __all__ = [
     'SEED_PHASES',
     'active_plan',
     'check_phases',
+    'decode_plan',
     'phases_for_mode',
     'run_mode_label',
     'end_tick',
@@ -42,6 +44,18 @@ then single support (issue 7; ``docs/double_support.md``)."""
 PHASES: tuple[str, ...] = (DOUBLE_SUPPORT, SEED_PHASES)
 """Values of the ``phases`` parameter; the first is the default (double support: the
 accurate walk, real time with its real-time iteration, issue 15)."""
+
+
+def decode_plan(record: Any) -> StepPlan:
+    """A ``/gait/step_plan`` (or captured-boundary) record as a ``StepPlan``.
+
+    Raises:
+        ValueError: a malformed record (wrong size, non-finite values, no ``data``).
+    """
+    try:
+        return StepPlan.from_array(record.data)
+    except (ValueError, AttributeError, TypeError) as err:
+        raise ValueError(str(err)) from err
 
 
 def phases_for_mode(mode: str, phases: str | None) -> str | None:

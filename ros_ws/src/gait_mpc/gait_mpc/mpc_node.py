@@ -71,13 +71,14 @@ from gait_contract.layouts import (
     TORQUE_COMMAND,
     SolveStatus,
 )
-from gait_contract.node_api import NodeContext
+from gait_contract.node_api import NodeContext, WarnOnce
 from gait_contract.records import DiagnosticRecord, MultiArrayRecord, StepPlan
 from gait_contract.schedule import (
     DOUBLE_SUPPORT,
     PHASES,
     active_plan,
     check_phases,
+    decode_plan,
     quantise_plans,
     tick,
 )
@@ -238,9 +239,8 @@ class MpcNode:
         self._targets: dict[int, tuple[StepPlan, StepPlan]] = {}   # index -> (plan, target)
         self._last: tuple[int, np.ndarray] | None = None
         self._prepared: set[int] = set()
-        self._warned: set[str] = set()
+        self._warn_once = WarnOnce(ctx)
         self.result: SolveResult | None = None
-        self.bad_messages = 0
         self._pub_torque = ctx.create_publisher(MPC_TORQUE_COMMAND)
         self._pub_prediction = ctx.create_publisher(MPC_PREDICTION)
         self._pub_diag = ctx.create_publisher(MPC_DIAGNOSTICS_TOPIC)
@@ -271,8 +271,8 @@ class MpcNode:
 
     def _on_captured(self, record: Any) -> None:
         try:
-            plan = StepPlan.from_array(record.data)
-        except (ValueError, AttributeError, TypeError) as err:
+            plan = decode_plan(record)
+        except ValueError as err:
             self._warn_once('captured', f'ignoring a malformed captured boundary: {err}')
             return
         self._captured[plan.index] = plan
@@ -337,16 +337,15 @@ class MpcNode:
         x = np.concatenate([plan.z0, plan.dz0])
         self._solve_and_publish(k, x, plan, before_start=True)
 
-    def _warn_once(self, key: str, message: str) -> None:
-        self.bad_messages += 1
-        if key not in self._warned:
-            self._warned.add(key)
-            self._ctx.log('warn', message)
+    @property
+    def bad_messages(self) -> int:
+        """Malformed inputs ignored."""
+        return self._warn_once.count
 
     def _on_plan(self, record: Any) -> None:
         try:
-            plan = StepPlan.from_array(record.data)
-        except (ValueError, AttributeError, TypeError) as err:
+            plan = decode_plan(record)
+        except ValueError as err:
             self._warn_once('plan', f'ignoring a malformed step plan: {err}')
             return
         self._plans[plan.index] = plan
@@ -427,8 +426,8 @@ class MpcNode:
             # realtime, and the plant has moved on: an answer would come after its tick
             self.stale_states += 1
             self._warn_once('stale', f'skipping the state of t = {t:.3f} s: the plant is at '
-                                     f't = {self._ctx.now_s():.3f} s (the MPC is behind)')
-            self.bad_messages -= 1   # (not malformed)
+                                     f't = {self._ctx.now_s():.3f} s (the MPC is behind)',
+                            count=False)   # (not malformed)
             return
         if self.delay is not None:   # realtime: solve for the next tick from its prediction
             nxt = active_plan(self._qplans, kc / self.rate_hz, self.rate_hz)

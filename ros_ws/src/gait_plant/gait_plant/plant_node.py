@@ -50,7 +50,7 @@ import numpy as np
 from gait_contract.errors import ConfigError
 from gait_contract.joints import SEGMENTS, inputs_from_torques
 from gait_contract.layouts import TORQUE_COMMAND
-from gait_contract.node_api import NodeContext
+from gait_contract.node_api import NodeContext, WarnOnce
 from gait_contract.records import (
     ClockRecord,
     DiagnosticRecord,
@@ -64,6 +64,7 @@ from gait_contract.schedule import (
     PHASES,
     active_plan,
     check_phases,
+    decode_plan,
     quantise_plans,
     tick,
 )
@@ -213,11 +214,10 @@ class PlantNode:
         self._ready: dict[str, dict[str, str]] = {}
         self._steps_expected: int | None = None   # as the playback announces
         self._waiting_since = 0.0
-        self._warned: set[str] = set()
+        self._warn_once = WarnOnce(ctx)
         self.started = False
         self.finished = False
         self.published = 0
-        self.bad_messages = 0
         self._pub_clock = ctx.create_publisher(CLOCK)
         self._pub_status = ctx.create_publisher(RUN_STATUS)
         self._pub_state = ctx.create_publisher(PLANT_SEGMENT_ANGLES)
@@ -234,16 +234,15 @@ class PlantNode:
         return self.gate.held
 
     # -- callbacks ---------------------------------------------------------------------
-    def _warn_once(self, key: str, message: str) -> None:
-        self.bad_messages += 1
-        if key not in self._warned:
-            self._warned.add(key)
-            self._ctx.log('warn', message)
+    @property
+    def bad_messages(self) -> int:
+        """Malformed inputs ignored."""
+        return self._warn_once.count
 
     def _on_plan(self, record: Any) -> None:
         try:
-            plan = StepPlan.from_array(record.data)
-        except (ValueError, AttributeError, TypeError) as err:
+            plan = decode_plan(record)
+        except ValueError as err:
             self._warn_once('plan', f'ignoring a malformed step plan: {err}')
             return
         self._plans[plan.index] = plan

@@ -24,9 +24,9 @@ import numpy as np
 
 from gait_contract.errors import GaitInputError
 from gait_contract.joints import SEGMENTS, segments_from_coordinates
-from gait_contract.node_api import NodeContext
+from gait_contract.node_api import NodeContext, WarnOnce
 from gait_contract.records import JointStateRecord, StepPlan
-from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases
+from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases, decode_plan
 from gait_contract.timing import announced_steps, ready_record
 from gait_contract.topics import READY, REFERENCE_SEGMENT_ANGLES, STEP_PLAN
 from gait_model.config import ModelConfig
@@ -63,7 +63,7 @@ class ReferenceNode:
         self._plans: list[StepPlan] = []
         self._starts: list[float] = []
         self._steps: dict[int, BallisticStep | PhasedStep | None] = {}   # by plan index
-        self._warned: set[tuple[int, str]] = set()
+        self._warn_once = WarnOnce(ctx)
         self.published = 0
         self.skipped_plans = 0
         self._steps_expected: int | None = None
@@ -88,16 +88,11 @@ class ReferenceNode:
             self._pub_ready.publish(ready_record(self._ctx.name, float(self._ctx.now_s())))
 
     # ------------------------------------------------------------------ callbacks
-    def _warn_once(self, index: int, kind: str, message: str) -> None:
-        if (index, kind) not in self._warned:
-            self._warned.add((index, kind))
-            self._ctx.log('warn', message)
-
     def _on_plan(self, record: Any) -> None:
         try:
-            plan = StepPlan.from_array(record.data)
-        except (ValueError, AttributeError, TypeError) as err:
-            self._warn_once(-1, 'decode', f'ignoring malformed step plans: {err}')
+            plan = decode_plan(record)
+        except ValueError as err:
+            self._warn_once('decode', f'ignoring malformed step plans: {err}')
             self.skipped_plans += 1
             return
         # A re-sent plan (latched topic) replaces the earlier one with the same index.
@@ -122,7 +117,7 @@ class ReferenceNode:
                     self._B1, self._A, plan.z0, plan.dz0, plan.zT, plan.dzT, plan.duration_s,
                     t_ds, self._g)
             except GaitInputError as err:
-                self._warn_once(plan.index, 'plan', f'step {plan.index} skipped: {err}')
+                self._warn_once((plan.index, 'plan'), f'step {plan.index} skipped: {err}')
                 self.skipped_plans += 1
                 step = None
             self._steps[plan.index] = step
