@@ -233,12 +233,12 @@ class PlantNode:
         """Control intervals integrated without their own command (the last one held)."""
         return self.gate.held
 
-    # -- callbacks ---------------------------------------------------------------------
     @property
     def bad_messages(self) -> int:
         """Malformed inputs ignored."""
         return self._warn_once.count
 
+    # -- callbacks ---------------------------------------------------------------------
     def _on_plan(self, record: Any) -> None:
         try:
             plan = decode_plan(record)
