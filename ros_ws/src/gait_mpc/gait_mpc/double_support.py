@@ -836,10 +836,7 @@ class DoubleSupportMpc(Presolving):
                 Stance(plan.stance) != self._stance:
             tau = torques_from_inputs(self._w_prev, self._stance)
             self._w_prev = inputs_from_torques(tau, plan.stance)
-        self._prev = self._nominal.get(plan.index)
-        if self._prev is not None and self._rti is not None:
-            # the last active set belongs to the last step: guess the presolve's
-            self._rti.guess_active(self._prev['lam_g'])
+        self._take_nominal(plan.index)
         self._step = plan.index
         self._stance = Stance(plan.stance)
         self._x_start = x.copy()

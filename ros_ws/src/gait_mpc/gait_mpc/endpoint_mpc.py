@@ -177,6 +177,17 @@ class Presolving:
             mpc._fallback_streak = max(mpc._fallback_streak, FALLBACK_STREAK)
         return result
 
+    def _take_nominal(self, index: int) -> None:
+        """A step's first control step: its presolve as the warm start.
+
+        The presolve's active set becomes the real-time iteration's guess; the last one
+        belongs to the last step's problem.
+        """
+        mpc: Any = self
+        mpc._prev = mpc._nominal.get(index)
+        if mpc._prev is not None and mpc._rti is not None:
+            mpc._rti.guess_active(mpc._prev['lam_g'])
+
 
 class EndpointMpc(Presolving):
     """The end-point NMPC: problem and solver built once, ``solve`` per control step.
@@ -295,10 +306,7 @@ class EndpointMpc(Presolving):
         new_step = plan.index != self._step
         if new_step:
             self._carry_previous_torque(plan)
-            self._prev = self._nominal.get(plan.index)
-            if self._prev is not None and self._rti is not None:
-                # the last active set belongs to the last step: guess the presolve's
-                self._rti.guess_active(self._prev['lam_g'])
+            self._take_nominal(plan.index)
             self._step = plan.index
             self._stance = Stance(plan.stance)
             self._x_start = x.copy()
