@@ -115,6 +115,12 @@ class RtiSolver:
         jit: compile the Jacobians to C (cached in ``$GAIT_MPC_CACHE`` or
             ``~/.cache/gait_mpc``, about 15 s of CPU once); CasADi's virtual machine when
             no compiler works.
+
+    The Jacobian and check functions are built with common-subexpression elimination
+    (CasADi's ``cse``): the double-support Jacobians shrink from 230k to 84k instructions,
+    compile in half the time and, called once per control tick with the other nodes'
+    work in between (cold caches), ran 0.11 instead of 0.36 ms on CMU 08_03; the values
+    are bit-identical.
     """
 
     def __init__(self, ocp: EndpointOcp | PhaseOcp, qpsol: str = 'daqp', *,
@@ -136,10 +142,11 @@ class RtiSolver:
         g = ocp.f_g(v, p)
         c = g[self.rows.tolist()]
         jac = ca.Function('rti_jacobians', [u, p],
-                          [res, ca.jacobian(res, u), c, ca.jacobian(c, u)])
+                          [res, ca.jacobian(res, u), c, ca.jacobian(c, u)], {'cse': True})
         torques = ocp.f_torques(v, p)
         self.n_torques = int(torques.shape[1])
-        check = ca.Function('rti_check', [u, p], [v, g, torques, ca.sumsqr(res)])
+        check = ca.Function('rti_check', [u, p], [v, g, torques, ca.sumsqr(res)],
+                            {'cse': True})
         self.compiled = False
         if jit:
             library = _compiled([jac, check], f'rti-condensed-{type(ocp).__name__}')
