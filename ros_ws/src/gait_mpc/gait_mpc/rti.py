@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.lapack import dposv, dpotrf, dtrtrs
 
 from gait_mpc.ocp import CFLAGS
 from gait_plant.integrator import FastFunction
@@ -233,6 +234,13 @@ class RtiSolver:
         grad = Jt @ r[0]
         Jc = Jct.T
         lo, hi = lbc - c0[0], ubc - c0[0]
+        # H = L L' once; every guess of the active set then costs triangular solves and
+        # its Schur complement A H^-1 A' (held rows only), not a new KKT system. LAPACK is
+        # called directly: scipy.linalg's wrappers cost more than these small solves.
+        L, info = dpotrf(H, lower=1)
+        if info != 0:
+            return None
+        y, _ = dtrtrs(L, -grad, lower=1)   # L y = -grad
         active = self._active.copy()
         for _ in range(1 + ACTIVE_SET_CORRECTIONS):
             held = equality | (active != 0)
@@ -243,15 +251,17 @@ class RtiSolver:
             m = A.shape[0]
             if m > u.size:               # more rows than unknowns: not a vertex to solve
                 return None
-            K = np.zeros((u.size + m, u.size + m))
-            K[:u.size, :u.size] = H
-            K[:u.size, u.size:] = A.T
-            K[u.size:, :u.size] = A
-            try:
-                sol = np.linalg.solve(K, np.concatenate([-grad, value]))
-            except np.linalg.LinAlgError:
-                return None
-            d, mu = sol[:u.size], sol[u.size:]
+            if m:
+                # KKT [H A'; A 0] [d; mu] = [-grad; value]: with W = L^-1 A',
+                # (W'W) mu = W'y - value and L' d = y - W mu.
+                W, _ = dtrtrs(L, A.T, lower=1)
+                _, mu, info = dposv(W.T @ W, W.T @ y - value, lower=1)
+                if info != 0:             # dependent held rows: not a vertex to solve
+                    return None
+                rhs = y - W @ mu
+            else:
+                mu, rhs = np.zeros(0), y
+            d, _ = dtrtrs(L, rhs, lower=1, trans=1)
             Ad = Jc @ d
             tol = _ACTIVE_TOL * (1.0 + np.abs(Ad))
             free = ~held
