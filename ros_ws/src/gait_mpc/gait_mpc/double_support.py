@@ -358,30 +358,37 @@ def boundary_reference(plans: Sequence[StepPlan],
     if not (0.0 <= stance_delay < 1.0):
         raise ValueError(f'stance_delay {stance_delay}: expected 0 <= d < 1')
     by_index = {p.index: p for p in plans}
+    # Per coordinate, the curve runs over [offset, offset + scale] of the step (fractions)
+    # and holds its boundary values outside.
+    offset = np.zeros(_NZ)
+    scale = np.ones(_NZ)
+    scale[2] = swing_fraction
+    offset[1], scale[1] = stance_delay, 1.0 - stance_delay
+    coefficients: dict[tuple[int, float], tuple[NDArray, NDArray, NDArray, NDArray]] = {}
 
-    def hermite(s: NDArray, T: float, z0: NDArray, dz0: NDArray, zT: NDArray,
-                dzT: NDArray) -> NDArray:
-        m0, m1 = T * dz0, T * dzT
-        h00 = 2 * s**3 - 3 * s**2 + 1
-        h10 = s**3 - 2 * s**2 + s
-        h01 = -2 * s**3 + 3 * s**2
-        h11 = s**3 - s**2
-        return h00 * z0 + h10 * m0 + h01 * zT + h11 * m1
+    def horner(plan: StepPlan, T: float) -> tuple[NDArray, NDArray, NDArray, NDArray]:
+        """``z0, c1, c2, c3`` of ``z(s) = z0 + s (c1 + s (c2 + s c3))`` (the Hermite)."""
+        known = plan.index in by_index   # (else the plan's own boundary states, uncached)
+        key = (plan.index, T)
+        c = coefficients.get(key) if known else None
+        if c is None:
+            b = by_index[plan.index] if known else plan
+            z0, zT = np.asarray(b.z0, dtype=float), np.asarray(b.zT, dtype=float)
+            m0 = scale * T * np.asarray(b.dz0, dtype=float)
+            m1 = scale * T * np.asarray(b.dzT, dtype=float)
+            c = (z0, m0, 3.0 * (zT - z0) - 2.0 * m0 - m1, 2.0 * (z0 - zT) + m0 + m1)
+            if known:
+                if len(coefficients) > 64:   # (a long walk: steps are not revisited)
+                    coefficients.clear()
+                coefficients[key] = c
+        return c
 
     def ref(times_s: NDArray[np.float64], plan: StepPlan) -> NDArray[np.float64]:
-        b = by_index.get(plan.index, plan)
         T = max(plan.t_end_s - plan.t_start_s, 1e-9)
-        u = (np.asarray(times_s, dtype=float) - plan.t_start_s) / T
-        z0, zT = np.asarray(b.z0, dtype=float), np.asarray(b.zT, dtype=float)
-        dz0, dzT = np.asarray(b.dz0, dtype=float), np.asarray(b.dzT, dtype=float)
-        out = hermite(np.clip(u, 0.0, 1.0)[:, None], T, z0, dz0, zT, dzT)
-        if swing_fraction < 1.0:
-            s2 = np.clip(u / swing_fraction, 0.0, 1.0)
-            out[:, 2] = hermite(s2, swing_fraction * T, z0[2], dz0[2], zT[2], dzT[2])
-        if stance_delay > 0.0:
-            s1 = np.clip((u - stance_delay) / (1.0 - stance_delay), 0.0, 1.0)
-            out[:, 1] = hermite(s1, (1.0 - stance_delay) * T, z0[1], dz0[1], zT[1], dzT[1])
-        return out
+        z0, c1, c2, c3 = horner(plan, T)
+        u = (np.asarray(times_s, dtype=float).reshape(-1, 1) - plan.t_start_s) / T
+        s = np.clip((u - offset) / scale, 0.0, 1.0)
+        return z0 + s * (c1 + s * (c2 + s * c3))
 
     return ref
 
@@ -967,7 +974,8 @@ class DoubleSupportMpc(Presolving):
         w6 = np.clip(torques[0], ocp.torque_lo, ocp.torque_hi)
         self._prev = {'t': t_s, 'tau': tau.copy(), 'v': v.copy(), 'torques': torques,
                       'delta': delta.copy(), 'lam_g': np.array(sol['lam_g']).reshape(-1),
-                      'lam_x': np.array(sol['lam_x']).reshape(-1)}
+                      'lam_x': np.array(sol['lam_x']).reshape(-1),
+                      'u': np.column_stack([blocks['a'], blocks['lam'], blocks['P2']])}
         self._w_prev = w6.copy()
         elapsed = time.perf_counter() - t_wall
         late = elapsed > s.deadline
@@ -1052,13 +1060,23 @@ class DoubleSupportMpc(Presolving):
         """
         prev = self._prev
         assert prev is not None
-        blocks = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
-        u = np.column_stack([blocks['a'], blocks['lam'], blocks['P2']])
-        old = prev['t'] + np.concatenate([[0.0], prev['tau']])
-        new = t_s + np.concatenate([[0.0], tau])
-        new = np.clip(new, old[0], old[-1])
-        cum = np.vstack([np.zeros(u.shape[1]), np.cumsum(u * np.diff(old)[:, None], axis=0)])
-        at = np.column_stack([np.interp(new, old, cum[:, j]) for j in range(u.shape[1])])
+        u = prev.get('u')
+        if u is None:   # (a presolve's plan: its controls taken once)
+            blocks = self.ocp.layout.unpack(prev['v'], self.ocp.torque_scale)
+            u = prev['u'] = np.column_stack([blocks['a'], blocks['lam'], blocks['P2']])
+        old = np.empty(prev['tau'].size + 1)
+        old[0] = prev['t']
+        old[1:] = prev['t'] + prev['tau']
+        new = np.empty(tau.size + 1)
+        new[0] = t_s
+        new[1:] = t_s + tau
+        np.clip(new, old[0], old[-1], out=new)
+        # The integral of the piecewise-constant controls at each new knot: exact from the
+        # interval that holds it.
+        cum = np.zeros_like(u)
+        np.cumsum((u * np.diff(old)[:, None])[:-1], axis=0, out=cum[1:])
+        k = np.clip(np.searchsorted(old, new, side='right') - 1, 0, u.shape[0] - 1)
+        at = cum[k] + u[k] * (new - old[k])[:, None]
         width = np.diff(new)
         avg = np.diff(at, axis=0) / np.where(width > 1e-12, width, 1.0)[:, None]
         # an interval past the previous horizon's end (none in a shrinking horizon) keeps
