@@ -67,6 +67,25 @@ def _string(buf: bytearray, text: str) -> None:
     buf += b'\x00'
 
 
+_KEYS: dict[str, bytes] = {}
+"""Encoded ``DiagnosticStatus`` keys and names (length, bytes, terminator): the same few on
+every message."""
+
+
+def _key_string(buf: bytearray, text: str) -> None:
+    """``_string`` for a string that recurs (a diagnostic key or name), cached."""
+    data = _KEYS.get(text)
+    if data is None:
+        raw = text.encode()
+        data = _U32(len(raw) + 1) + raw + b'\x00'
+        if len(_KEYS) < 1024:
+            _KEYS[text] = data
+    r = (len(buf) - 4) & 3
+    if r:
+        buf += _ZEROS[:4 - r]
+    buf += data
+
+
 def _f64_sequence(buf: bytearray, values: Any) -> None:
     arr = np.asarray(values, dtype='<f8').reshape(-1)
     _align(buf, 4)
@@ -199,13 +218,13 @@ def _diagnostic_array(buf: bytearray, r: DiagnosticRecord) -> None:
     _align(buf, 4)
     buf += _U32(1)
     buf.append(int(r.level))
-    _string(buf, r.name)
+    _key_string(buf, r.name)
     _string(buf, r.message)
-    _string(buf, r.hardware_id)
+    _key_string(buf, r.hardware_id)
     _align(buf, 4)
     buf += _U32(len(r.values))
     for key, value in r.values:
-        _string(buf, str(key))
+        _key_string(buf, str(key))
         _string(buf, str(value))
 
 
