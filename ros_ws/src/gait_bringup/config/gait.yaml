@@ -27,6 +27,7 @@ mocap_playback:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
+      heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
 reference:
   ros__parameters:
     subject:
@@ -57,6 +58,7 @@ mpc:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
+      heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -135,6 +137,7 @@ plant:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
+      heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0

@@ -53,6 +53,7 @@ import casadi as ca
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from gait_contract.errors import ConfigError
 from gait_contract.joints import N_COORDINATES, N_INPUTS
 from gait_contract.records import StepPlan
 from gait_model.anthropometry import SubjectError
@@ -61,6 +62,7 @@ from gait_model.dynamics import BipedModel, relabel
 __all__ = [
     'BALL_REACH_FRACTION',
     'FOOT_PARAMETERS',
+    'HEEL_ROCKER_KEY',
     'HEEL_STRIKE_MODES',
     'LANDINGS',
     'MAX_LIFT',
@@ -70,10 +72,12 @@ __all__ = [
     'TOE_TIP_REACH_FRACTION',
     'DoubleSupportModel',
     'FootGeometry',
+    'HeelRocker',
     'HeelStrike',
     'build_double_support',
     'contact_impact',
     'foot_geometry',
+    'heel_rocker',
     'heel_strike',
     'landing_plans',
 ]
@@ -156,11 +160,12 @@ class FootGeometry:
 
 FOOT_PARAMETERS: dict[str, Any] = {
     'model.foot_length_m': 0.0, 'model.toe_reach_fraction': TOE_TIP_REACH_FRACTION,
-    'model.ankle_height_m': 0.0,
+    'model.ankle_height_m': 0.0, 'model.heel_rocker_pitch_deg': 0.0,
 }
 """The trailing foot of double support (the keys and defaults of
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
-nodes; 0 = from the subject's height)."""
+nodes; 0 = from the subject's height), and the stance foot's heel rocker
+(``HEEL_ROCKER_KEY``, deg, 0 = off; the MPC and the plant read it)."""
 
 
 def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
@@ -172,6 +177,115 @@ def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
     default = FootGeometry.from_height(height_m, float(get('model.toe_reach_fraction')))
     return FootGeometry(float(get('model.foot_length_m')) or default.length_m,
                         float(get('model.ankle_height_m')) or default.ankle_height_m)
+
+
+HEEL_ROCKER_KEY = 'model.heel_rocker_pitch_deg'
+"""The parameter key of the stance foot's pitch at the heel strike (deg, toe up; 0 = off)."""
+HEEL_BACK_FRACTION = 0.23
+"""Heel point behind the ankle, in anatomical foot lengths (0.152 H)."""
+MAX_HEEL_ROCKER_DEG = 60.0
+"""The pitch at the heel strike must be below this (deg)."""
+
+
+def check_heel_rocker_pitch(value: Any) -> float:
+    """``model.heel_rocker_pitch_deg`` checked: finite, ``0 <= v < 60`` (deg).
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(HEEL_ROCKER_KEY, value, 'a number in [0, 60) (deg)') from None
+    if not (math.isfinite(v) and 0.0 <= v < MAX_HEEL_ROCKER_DEG):
+        raise ConfigError(HEEL_ROCKER_KEY, value, 'a number in [0, 60) (deg)')
+    return v
+
+
+@dataclass(frozen=True)
+class HeelRocker:
+    """The stance foot rolling on its heel in double support (prescribed pitch).
+
+    The stance foot is rigid and pivots about its heel point; its pitch (rad, toe up
+    positive) is ``theta(t) = pitch_rad (1 - smoothstep(s))``, ``smoothstep(s) = 3 s^2 -
+    2 s^3``, ``s = (t - t_start) / (t_flat - t_start)`` clipped to ``[0, 1]``: from the heel
+    strike ``t_start`` to the end of the toe contact ``t_flat`` (foot flat), zero rate at
+    both ends. With the foot flat the ankle is ``r0 = (heel_back_m, ankle_height_m)`` from
+    the heel; at pitch ``theta`` it is ``R(theta) r0`` (counter-clockwise). The stance
+    ankle's offset from its final (flat) position is ``b(t) = R(theta(t)) r0 - r0``; ``b = 0``
+    once flat (single support is the pinned model).
+
+    Attributes:
+        pitch_rad: ``theta0`` (rad), 0 = off (the pinned stance ankle).
+        heel_back_m: the ankle in front of the heel point (m), ``0.23 * 0.152 H``.
+        ankle_height_m: the ankle above the heel point (m), the foot's ankle height.
+    """
+
+    pitch_rad: float = 0.0
+    heel_back_m: float = 0.0
+    ankle_height_m: float = 0.0
+
+    @property
+    def active(self) -> bool:
+        """Whether the stance foot rolls (``pitch_rad > 0``)."""
+        return self.pitch_rad > 0.0
+
+    @property
+    def r0(self) -> NDArray[np.float64]:
+        """Ankle relative to the heel point with the foot flat (m)."""
+        return np.array([self.heel_back_m, self.ankle_height_m])
+
+    def pitch(self, t: ArrayLike, t_start: float, t_flat: float
+              ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``theta, dtheta/dt, d2theta/dt2`` (rad, rad/s, rad/s^2) at times ``t`` (s)."""
+        tt = np.asarray(t, dtype=float).reshape(-1)
+        T = float(t_flat) - float(t_start)
+        if not self.active or T <= 1e-9:
+            z = np.zeros(tt.size)
+            return z, z.copy(), z.copy()
+        s = (tt - float(t_start)) / T
+        inside = (s > 0.0) & (s < 1.0)
+        s = np.clip(s, 0.0, 1.0)
+        th0 = self.pitch_rad
+        theta = th0 * (1.0 - (3.0 * s**2 - 2.0 * s**3))
+        dtheta = np.where(inside, -th0 * 6.0 * s * (1.0 - s) / T, 0.0)
+        ddtheta = np.where(inside, -th0 * (6.0 - 12.0 * s) / T**2, 0.0)
+        return theta, dtheta, ddtheta
+
+    def offset(self, t: ArrayLike, t_start: float, t_flat: float
+               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """``b, db/dt, d2b/dt2`` (m, m/s, m/s^2), each shape (k, 2), at times ``t`` (s).
+
+        ``b = R(theta) r0 - r0``; ``b' = theta' R'(theta) r0``, ``b'' = theta'' R'(theta) r0
+        - theta'^2 R(theta) r0`` (``R' r0 = R(theta) (-r0_y, r0_x)``).
+        """
+        theta, dth, ddth = self.pitch(t, t_start, t_flat)
+        c, s = np.cos(theta), np.sin(theta)
+        rx, ry = self.heel_back_m, self.ankle_height_m
+        Rr = np.column_stack([c * rx - s * ry, s * rx + c * ry])     # R(theta) r0
+        dRr = np.column_stack([-s * rx - c * ry, c * rx - s * ry])   # R'(theta) r0
+        b = Rr - self.r0
+        if not self.active:
+            b = np.zeros_like(Rr)
+        db = dth[:, None] * dRr
+        ddb = ddth[:, None] * dRr - (dth**2)[:, None] * Rr
+        return b, db, ddb
+
+
+def heel_rocker(pitch_deg: float, height_m: float, foot: FootGeometry | None = None
+                ) -> HeelRocker:
+    """The heel rocker of a subject of ``height_m`` (m) with ``pitch_deg`` at heel strike.
+
+    Heel point ``0.23 * 0.152 H`` behind and the ankle height (``foot.ankle_height_m``,
+    default ``0.039 H``) below the ankle.
+
+    Raises:
+        ConfigError: ``pitch_deg`` not in ``[0, 60)``.
+    """
+    deg = check_heel_rocker_pitch(pitch_deg)
+    h = float(height_m)
+    ha = foot.ankle_height_m if foot is not None else _ANKLE_HEIGHT_FRACTION * h
+    return HeelRocker(math.radians(deg), HEEL_BACK_FRACTION * _FOOT_LENGTH_FRACTION * h, ha)
 
 
 @dataclass(frozen=True)
@@ -306,6 +420,43 @@ class DoubleSupportModel:
         self.f_ankle_lift = ca.Function('ds_ankle_lift', [z, p], [a2[1] - p[1]], ['z', 'p'],
                                         ['dy'])
 
+        # The moving stance ankle (heel rocker): equations in the frame of the stance ankle,
+        # which translates by b(t); the toe point moves in it, p(t) = p_world - b(t), so
+        # dp = -b', ddp = -b''. Each term is the pinned one plus a correction that is exactly
+        # 0 for dp = ddp = 0.
+        dp = ca.SX.sym('dp', 2)
+        ddp = ca.SX.sym('ddp', 2)
+        e = ca.mtimes(J2, dz)                       # a2' in the frame
+        n_dp = ca.dot(n, dp)
+        rate_m = rate - n_dp                        # n . (J2 z' - p')
+        bias_m = bias - ca.dot(n, ddp) + (
+            -2.0 * ca.dot(e, dp) + ca.dot(dp, dp) + 2.0 * ca.dot(n, e) * n_dp - n_dp**2) / dist
+        fict = -self.params.M * ca.mtimes(Jc.T, ddp)    # M J_com^T b'' (b'' = -ddp)
+        h_m = h + fict
+        rhs_m = ca.vertcat(ca.mtimes(Cds, w) - h_m,
+                           -bias_m - 2.0 * omega * rate_m - omega**2 * c)
+        sol_m = ca.solve(kkt, rhs_m)
+        w_inv_m = ca.vertcat(ca.mtimes(c5inv, Q + fict), P2)
+        R1_m = self.params.M * (a_com - ddp + ca.vertcat(0.0, self.params.g)) - F
+        self.f_constraint_rate_moving = ca.Function(
+            'ds_rate_m', [z, dz, p, dp], [rate_m], ['z', 'dz', 'p', 'dp'], ['dc'])
+        self.f_constraint_bias_moving = ca.Function(
+            'ds_bias_m', [z, dz, p, dp, ddp], [bias_m], ['z', 'dz', 'p', 'dp', 'ddp'], ['gamma'])
+        self.f_fictitious = ca.Function('ds_fictitious', [z, ddp], [fict], ['z', 'ddp'], ['Q'])
+        self.f_forward_moving = ca.Function(
+            'ds_forward_m', [z, dz, w, p, dp, ddp, omega], [sol_m],
+            ['z', 'dz', 'w', 'p', 'dp', 'ddp', 'omega'], ['ddz_lam'])
+        self.f_inverse_moving = ca.Function(
+            'ds_inverse_m', [z, dz, ddz, lam, P2, p, ddp], [w_inv_m],
+            ['z', 'dz', 'ddz', 'lam', 'P2', 'p', 'ddp'], ['w'])
+        self.f_stance_force_moving = ca.Function(
+            'ds_stance_force_m', [z, dz, ddz, lam, P2, p, ddp], [R1_m],
+            ['z', 'dz', 'ddz', 'lam', 'P2', 'p', 'ddp'], ['R1'])
+        sol_mx = ca.substitute(sol_m, ca.vertcat(z, dz), x)
+        self.f_ode_moving = ca.Function(
+            'ds_ode_m', [x, w, p, dp, ddp, omega], [ca.vertcat(x[_NZ:], sol_mx[:_NZ])],
+            ['x', 'w', 'p', 'dp', 'ddp', 'omega'], ['dx'])
+
     # ------------------------------------------------------------------ numpy API
     def toe_point(self, z: ArrayLike) -> NDArray[np.float64]:
         """Toe point (m, relative to the stance ankle) of the trailing foot at posture ``z``.
@@ -416,6 +567,35 @@ class DoubleSupportModel:
         G = np.asarray(self.f_constraint_jacobian(zz, _vec(toe, 2, 'toe'))).reshape(1, _NZ)
         Binv_Gt = np.linalg.solve(self.model.mass_matrix(zz), G.T)
         return dd - (Binv_Gt @ np.linalg.solve(G @ Binv_Gt, G @ dd)).reshape(_NZ)
+
+    def forward_dynamics_moving(self, z: ArrayLike, dz: ArrayLike, w: ArrayLike,
+                                toe: ArrayLike, dtoe: ArrayLike, ddtoe: ArrayLike,
+                                omega: float = 0.0) -> tuple[NDArray[np.float64], float]:
+        """``forward_dynamics`` in the frame of a moving stance ankle (heel rocker).
+
+        ``toe``, ``dtoe``, ``ddtoe``: the toe point relative to the stance ankle and its rate
+        and acceleration (m, m/s, m/s^2; ``-b'``, ``-b''`` for a fixed toe).
+        """
+        sol = np.asarray(self.f_forward_moving(
+            _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz'), _vec(w, N_INPUTS, 'w'),
+            _vec(toe, 2, 'toe'), _vec(dtoe, 2, 'dtoe'), _vec(ddtoe, 2, 'ddtoe'),
+            float(omega))).reshape(-1)
+        return sol[:_NZ], float(sol[_NZ])
+
+    def project_velocity_moving(self, z: ArrayLike, dz: ArrayLike, toe: ArrayLike,
+                                dtoe: ArrayLike) -> NDArray[np.float64]:
+        """``dz`` projected onto ``G dz = n . dtoe`` in the kinetic-energy metric.
+
+        ``dz - B^-1 G^T (G B^-1 G^T)^-1 (G dz - n . dtoe)``; ``project_velocity`` for a
+        resting toe.
+        """
+        zz, dd = _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz')
+        p = _vec(toe, 2, 'toe')
+        G = np.asarray(self.f_constraint_jacobian(zz, p)).reshape(1, _NZ)
+        d = self.model.swing_ankle(zz) - p
+        target = float(d @ _vec(dtoe, 2, 'dtoe')) / float(np.linalg.norm(d))
+        Binv_Gt = np.linalg.solve(self.model.mass_matrix(zz), G.T)
+        return dd - (Binv_Gt @ np.linalg.solve(G @ Binv_Gt, G @ dd - target)).reshape(_NZ)
 
     def energy(self, z: ArrayLike, dz: ArrayLike) -> float:
         """Total mechanical energy ``T + V`` (J) (the massless foot carries none)."""

@@ -64,12 +64,16 @@ from gait_contract.records import StepPlan
 from gait_contract.schedule import quantise_plans, step_ticks
 from gait_mocap.steps import captured_boundary_plans
 from gait_model.double_support import (
+    HEEL_ROCKER_KEY,
     LANDINGS,
     TOE_OFF_LEAD_S,
     TOE_TIP_REACH_FRACTION,
     DoubleSupportModel,
     FootGeometry,
+    HeelRocker,
     build_double_support,
+    check_heel_rocker_pitch,
+    heel_rocker,
     landing_plans,
 )
 from gait_model.dynamics import relabel
@@ -185,6 +189,11 @@ class DoubleSupportSettings:
     the plant node reads the same key)."""
     ankle_height_m: float = field(default=0.0, metadata=_key('model.ankle_height_m'))
     """Ankle above the ground with the foot flat (m); 0 = from the height."""
+    heel_rocker_pitch_deg: float = field(default=0.0, metadata=_key(HEEL_ROCKER_KEY))
+    """The stance foot's pitch at the heel strike (deg, toe up, 0 <= v < 60): in double
+    support it rolls on its heel to flat at the end of the toe contact
+    (``gait_model.double_support.HeelRocker``); 0 (the default) = off, the stance ankle
+    pinned at the heel strike. The plant node reads the same key."""
     tracking_weight: float = field(
         default=3e3, metadata=_key('mpc.double_support.tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
@@ -245,6 +254,7 @@ class DoubleSupportSettings:
 
     def __post_init__(self) -> None:
         key = {f.name: f.metadata['key'] for f in dataclasses.fields(self)}
+        check_heel_rocker_pitch(self.heel_rocker_pitch_deg)
         if not (math.isfinite(self.rti_step_tol) and self.rti_step_tol >= 0):
             raise ConfigError(key['rti_step_tol'], self.rti_step_tol, 'a finite number >= 0')
         if self.target not in TARGETS:
@@ -285,6 +295,10 @@ class DoubleSupportSettings:
         if self.trunk_tracking_weight > 0 and w[i_psi] > 0:
             w[i_psi] = self.trunk_tracking_weight
         return w
+
+    def rocker(self, height_m: float, foot: FootGeometry | None = None) -> HeelRocker:
+        """The stance foot's heel rocker of a subject of ``height_m`` (m)."""
+        return heel_rocker(self.heel_rocker_pitch_deg, height_m, foot or self.foot(height_m))
 
     def foot(self, height_m: float) -> FootGeometry:
         """The foot of a subject of ``height_m`` (m) with these overrides."""
@@ -496,18 +510,34 @@ class PhaseLayout:
 
     # parameters: x0 (10) zT (5) dzT (5) h (N) rate_scale (N) delta (N) w_prev (6)
     # weights (6: eff, rate, tz, tdz, tr, reg) mask (5) ref (5N) toe (2)
+    # knot toes (6 (N+1): per knot 0..N the toe point, its rate and acceleration relative to
+    # the moving stance ankle; used with a heel rocker only)
     @property
     def n_p(self) -> int:
         """Length of the parameter vector."""
         n = self.knots
-        return 20 + 3 * n + 6 + 6 + 5 + 5 * n + 2
+        return 20 + 3 * n + 6 + 6 + 5 + 5 * n + 2 + 6 * (n + 1)
+
+    @property
+    def knot_toe_offset(self) -> int:
+        """Index of the knot toes in the parameter vector (the last ``6 (N+1)``)."""
+        return self.n_p - 6 * (self.knots + 1)
 
     def params(self, *, x0: NDArray, zT: NDArray, dzT: NDArray, h: NDArray,
                rate_scale: NDArray, delta: NDArray, w_prev: NDArray, weights: NDArray,
-               mask: NDArray, ref: NDArray, toe: NDArray) -> NDArray[np.float64]:
-        """Assemble the parameter vector (``ref`` shape (5, N), column k = knot k+1)."""
+               mask: NDArray, ref: NDArray, toe: NDArray,
+               knot_toe: NDArray | None = None) -> NDArray[np.float64]:
+        """Assemble the parameter vector (``ref`` shape (5, N), column k = knot k+1).
+
+        ``knot_toe`` (N+1, 6): ``[p, p', p'']`` (m, m/s, m/s^2) of the toe relative to the
+        stance ankle at knots 0..N (heel rocker); default ``toe`` at rest.
+        """
+        if knot_toe is None:
+            knot_toe = np.zeros((self.knots + 1, 6))
+            knot_toe[:, :2] = np.asarray(toe, dtype=float).reshape(2)
         p = np.concatenate([np.ravel(a) for a in (x0, zT, dzT, h, rate_scale, delta, w_prev,
-                                                  weights, mask, np.asarray(ref).T, toe)])
+                                                  weights, mask, np.asarray(ref).T, toe,
+                                                  knot_toe)])
         if p.size != self.n_p:
             raise ValueError(f'parameter vector of {p.size}, expected {self.n_p}')
         return p
@@ -522,6 +552,11 @@ class PhaseOcp:
     knot ``k+1``: toe constraint ``c`` (m) and rate ``G dz`` (m/s), knee flexion of legs 1-2,
     hip flexion of legs 1-2, trailing/swing ankle height ``y`` (m, relative to the stance
     ankle). ``bounds`` fills the limits for a phase pattern ``delta``.
+
+    With a heel rocker (``ds_settings.heel_rocker_pitch_deg > 0``) the stance ankle moves:
+    interval ``k`` uses the toe point ``p_k`` of the knot toes and adds the fictitious force
+    ``M J_com^T b''_k`` to the inverse dynamics and ``b''_k`` to the stance-ankle reaction
+    (``b'' = -p''``); knot ``k+1``'s rows use ``p_{k+1}`` and the rate ``n . (J2 dz - p'_{k+1})``.
     """
 
     N_KNOT_G = 7
@@ -561,6 +596,10 @@ class PhaseOcp:
         mask = p[o + 6:o + 11]
         ref = ca.reshape(p[o + 11:o + 11 + 5 * n], 5, n)
         toe = p[o + 11 + 5 * n:o + 13 + 5 * n]
+        ok = lay.knot_toe_offset
+        knot_toe = ca.reshape(p[ok:ok + 6 * (n + 1)], 6, n + 1)
+        self.moving = moving = self.ds_settings.heel_rocker_pitch_deg > 0.0
+        """The stance ankle rolls on the heel (the knot toes are used)."""
         w_eff, w_rate, w_tz, w_tdz, w_tr, w_reg = (wts[i] for i in range(6))
         cinv = ca.DM(self.cinv)
         sx, su = lay.NXS, lay.NUS
@@ -575,6 +614,10 @@ class PhaseOcp:
             ds.f_constraint_jacobian(zs, ps).T, ds.f_input_matrix(zs, ps)[:, 5], nrm])
         f_knot = ca.Function('knot', [zs, dzs, ps], [ca.vertcat(
             ds.f_constraint(zs, ps), ds.f_constraint_rate(zs, dzs, ps),
+            zs[1] - zs[3], zs[2] - zs[4], zs[1] - zs[0], zs[2] - zs[0], a2[1])])
+        dps = ca.SX.sym('dp', 2)
+        f_knot_m = ca.Function('knot_m', [zs, dzs, ps, dps], [ca.vertcat(
+            ds.f_constraint(zs, ps), ds.f_constraint_rate_moving(zs, dzs, ps, dps),
             zs[1] - zs[3], zs[2] - zs[4], zs[1] - zs[0], zs[2] - zs[0], a2[1])])
 
         def state(k: int) -> ca.SX:
@@ -594,9 +637,12 @@ class PhaseOcp:
             a = ACC_SCALE * u[:_NZ]
             lam = LAM_SCALE * u[_NZ]
             P2 = self.torque_scale[5] * u[_NZ + 1]
-            Gt, cP2, nv = f_geo(z, toe)
+            toe_k = knot_toe[0:2, k] if moving else toe
+            Gt, cP2, nv = f_geo(z, toe_k)
             dk = delta[k]
             Q = f_inv(z, dz, a) - dk * (Gt * lam + cP2 * P2)
+            if moving:   # the fictitious force of the accelerating stance ankle's frame
+                Q = Q + ds.f_fictitious(z, knot_toe[4:6, k])
             w = ca.vertcat(ca.mtimes(cinv, Q), dk * P2) / scale
             torques.append(w * scale)
             tv = ca.vertcat(-nv[1], nv[0])
@@ -612,9 +658,15 @@ class PhaseOcp:
             g.append(ca.vertcat(F[1], mu * F[1] - F[0], mu * F[1] + F[0]) / LAM_SCALE)
             kinds += ['force'] * 3
             R1 = M_total * (ds.f_com_acceleration(z, dz, a) + g_vec) - dk * F
+            if moving:   # M b'' (b'' = -p'')
+                R1 = R1 - M_total * knot_toe[4:6, k]
             g.append(ca.vertcat(R1[1], mu * R1[1] - R1[0], mu * R1[1] + R1[0]) / LAM_SCALE)
             kinds += ['stance_force'] * 3
-            g.append(f_knot(x1[:_NZ], RATE_SCALE * x1[_NZ:2 * _NZ], toe))
+            if moving:
+                g.append(f_knot_m(x1[:_NZ], RATE_SCALE * x1[_NZ:2 * _NZ],
+                                  knot_toe[0:2, k + 1], knot_toe[2:4, k + 1]))
+            else:
+                g.append(f_knot(x1[:_NZ], RATE_SCALE * x1[_NZ:2 * _NZ], toe))
             kinds += ['knot'] * self.N_KNOT_G
             cost += w_eff * hk * ca.sumsqr(w)
             cost += w_rate * rate_scale[k] * ca.sumsqr(w - wp)
@@ -770,7 +822,8 @@ class DoubleSupportMpc(Presolving):
     """
 
     _LOOP_STATE: ClassVar[tuple[str, ...]] = (
-        '_prev', '_w_prev', '_stance', '_step', '_x_start', 'toe', 'solves', 'failures',
+        '_prev', '_w_prev', '_stance', '_step', '_x_start', 'toe', 'toe_flat', '_roll',
+        'solves', 'failures',
         'deadline_misses', 'rti_fallbacks', 'rti_unconverged', '_fallback_streak',
         '_heel_low')
     """What ``prepare`` leaves as it was (``Presolving``); it uses the plan and the toe point
@@ -792,6 +845,8 @@ class DoubleSupportMpc(Presolving):
         self.ds = ds or build_double_support(model, self.ds_settings.foot(model.params.height_m))
         full = settings.replace(solver='ipopt') if settings.solver == 'rti' else settings
         self.ocp = PhaseOcp(self.ds, full, self.ds_settings)
+        self.rocker = self.ds_settings.rocker(model.params.height_m, self.ds.foot)
+        """The stance foot's heel rocker (``HeelRocker``; off by default)."""
         self._rti: Any = None
         if settings.solver == 'rti':
             from gait_mpc.rti import RtiSolver
@@ -835,10 +890,14 @@ class DoubleSupportMpc(Presolving):
         self._step: int | None = None
         self._x_start: NDArray[np.float64] | None = None
         self.toe = np.zeros(2)
+        self.toe_flat = np.zeros(2)
+        """The step's toe point relative to the stance ankle's flat position (m)."""
+        self._roll = (0.0, 0.0)
+        """``(t_start, t_flat)`` of the step's heel rocker (s)."""
         self._led: tuple[StepPlan | None, StepPlan | None] = (None, None)
         """The last plan given to ``solve`` and it with the toe-off lead applied."""
 
-    def _new_step(self, x: NDArray, plan: StepPlan) -> None:
+    def _new_step(self, x: NDArray, plan: StepPlan, t_s: float | None = None) -> None:
         if self._w_prev is not None and self._stance is not None and \
                 Stance(plan.stance) != self._stance:
             tau = torques_from_inputs(self._w_prev, self._stance)
@@ -849,6 +908,16 @@ class DoubleSupportMpc(Presolving):
         self._x_start = x.copy()
         self.toe = self.ds.toe_point(x[:_NZ])
         self._heel_low = None
+        # heel rocker: the toe is fixed on the ground, relative to the stance ankle's flat
+        # position it is b(t) + the toe point at the first solve (at the heel strike)
+        self._roll = (float(plan.t_start_s), float(plan.t_toe_off_s))
+        t = float(plan.t_start_s) if t_s is None else float(t_s)
+        self.toe_flat = self.toe + self.rocker.offset(t, *self._roll)[0][0]
+
+    def knot_toes(self, times_s: NDArray[np.float64]) -> NDArray[np.float64]:
+        """(k, 6) ``[p, p', p'']`` of the toe relative to the stance ankle at ``times_s``."""
+        b, db, ddb = self.rocker.offset(times_s, *self._roll)
+        return np.hstack([self.toe_flat[None, :] - b, -db, -ddb])
 
     def solve(self, t_s: float, x: NDArray[np.float64], plan: StepPlan) -> SolveResult:
         """One control step from the measured state ``x`` (10,) to the end of ``plan``.
@@ -872,7 +941,7 @@ class DoubleSupportMpc(Presolving):
                 self._led = (plan, led)
             plan = led
         if plan.index != self._step:
-            self._new_step(x, plan)
+            self._new_step(x, plan, t_s)
         remaining = plan.t_end_s - t_s
         n = s.knots
         if remaining <= 1e-9:
@@ -895,12 +964,15 @@ class DoubleSupportMpc(Presolving):
             ref = np.asarray(self.reference(t_s + tau, plan), dtype=float).T
         weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle, s.w_terminal_rate,
                             w_track, self.ds_settings.regularisation])
+        knot_toe = None
+        if self.rocker.active:
+            knot_toe = self.knot_toes(np.concatenate([[t_s], t_s + tau]))
         p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
                               delta=delta, w_prev=w_prev, weights=weights, mask=mask, ref=ref,
-                              toe=self.toe)
+                              toe=self.toe, knot_toe=knot_toe)
         knee, hip = self._range(x, plan)
         lbg, ubg = ocp.bounds(delta=delta, h=h, knee=knee, hip=hip,
-                              ankle_low=self._ankle_low(t_s, tau, delta, x, plan))
+                              ankle_low=self._ankle_low(t_s, tau, delta, x, plan, knot_toe))
         self.solves += 1
         sol: dict[str, Any] | None = None
         torques: NDArray[np.float64] | None = None
@@ -1003,8 +1075,11 @@ class DoubleSupportMpc(Presolving):
         lay = self.ocp.layout
         blocks = lay.unpack(prev['v'], self.ocp.torque_scale)
         out = []
+        toes = (self.knot_toes(np.concatenate([[prev['t']], prev['t'] + prev['tau'][:-1]]))
+                if self.rocker.active else None)
         for k in range(lay.knots):
-            F = self.ds.toe_force(blocks['z'][k], blocks['lam'][k], blocks['P2'][k], self.toe)
+            toe = self.toe if toes is None else toes[k, :2]
+            F = self.ds.toe_force(blocks['z'][k], blocks['lam'][k], blocks['P2'][k], toe)
             out.append([F[0], F[1], prev['delta'][k]])
         return np.array(out)
 
@@ -1024,8 +1099,12 @@ class DoubleSupportMpc(Presolving):
                  max(s.hip_flexion_max_rad, max(hip) + tol)))
 
     def _ankle_low(self, t_s: float, tau: NDArray, delta: NDArray, x: NDArray,
-                   plan: StepPlan) -> NDArray[np.float64]:
-        """Lowest trailing/swing ankle height at knots 1..N (m, relative to the stance ankle)."""
+                   plan: StepPlan, knot_toe: NDArray | None = None) -> NDArray[np.float64]:
+        """Lowest trailing/swing ankle height at knots 1..N (m, relative to the stance ankle).
+
+        With a heel rocker (``knot_toe``, (N+1, 6)) the heel floor of double support follows
+        the toe point as it moves in the stance ankle's frame (``p_{k+1,y}`` + ankle height).
+        """
         s = self.settings
         heel = self._heel_low
         if heel is None:   # (per step: the start posture and the toe point are fixed)
@@ -1041,6 +1120,8 @@ class DoubleSupportMpc(Presolving):
         low = clearance_profile(frac, y0=y0, yT=yT,
                                 height_m=self.ds_settings.clearance_m or s.clearance_m,
                                 start=s.clearance_start, end=s.clearance_end)
+        if knot_toe is not None:   # the floor moves with the toe (0 at the step's toe point)
+            heel = heel + (knot_toe[1:, 1] - self.toe[1])
         low = np.where(np.asarray(delta) > 0.5, heel, low)
         low[0] = min(low[0], self._height(x[:_NZ]) - s.ground_tolerance_m)
         return low
@@ -1305,7 +1386,8 @@ def simulate_phases(
     mpc.reset()
     plant = DoubleSupportPlant(model, plant_settings or PlantSettings(),
                                foot=mpc.ds.foot,
-                               toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
+                               toe_off_lead_s=mpc.ds_settings.toe_off_lead_s,
+                               rocker=mpc.rocker)
     plant.reset(qplans[0])
     targets = [phase_target(p, qplans[i + 1] if i + 1 < len(qplans) else None,
                             mpc.ds_settings.target) for i, p in enumerate(qplans)]

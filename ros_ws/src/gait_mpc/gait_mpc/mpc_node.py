@@ -145,7 +145,8 @@ class DelayCompensation:
         self.plant: Plant | DoubleSupportPlant
         if isinstance(mpc, DoubleSupportMpc):
             self.plant = DoubleSupportPlant(model, settings, foot=mpc.ds.foot,
-                                            toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
+                                            toe_off_lead_s=mpc.ds_settings.toe_off_lead_s,
+                                            rocker=mpc.rocker)
         else:
             self.plant = Plant(model, settings)
 

@@ -35,6 +35,7 @@ from gait_contract.records import StepPlan
 from gait_model.double_support import (
     DoubleSupportModel,
     FootGeometry,
+    HeelRocker,
     HeelStrike,
     build_double_support,
     heel_strike,
@@ -104,11 +105,18 @@ class DoubleSupportPlant(Plant):
         toe_off_lead_s: the toe is released this long (s, >= 0) before each plan's
             ``t_toe_off_s`` (not before the step start); default 0. The double-support MPC's
             ``mpc.double_support.toe_off_lead_s`` must be the same.
+        rocker: the stance foot's heel rocker in double support (default off: the stance
+            ankle pinned at the heel strike). With one the stance ankle moves by
+            ``HeelRocker.offset`` from the heel strike to the end of the toe contact, the
+            equations are those of its (translating) frame and the toe point, fixed on the
+            ground, moves in it.
 
     Attributes:
         ds: the double-support model.
         phase: ``Phase.DOUBLE`` or ``Phase.SINGLE``.
-        toe: toe point of the current double support, relative to the stance ankle (m).
+        toe: toe point of the current double support, relative to the stance ankle (m)
+            (with a rocker: at the current time).
+        stance_ankle: the stance ankle in the world plane (m), with the rocker's offset.
         heel_floor_m: lowest trailing-ankle height of the current double support (m).
         t_toe_off_s: end of the current double support (s, run clock).
         log: ``DoubleSupportLog``.
@@ -117,8 +125,9 @@ class DoubleSupportPlant(Plant):
     def __init__(self, model: Any, settings: PlantSettings | None = None, *,
                  foot: FootGeometry | None = None,
                  baumgarte_hz: float = DEFAULT_BAUMGARTE_HZ, brace_knee: bool = True,
-                 toe_off_lead_s: float = 0.0) -> None:
+                 toe_off_lead_s: float = 0.0, rocker: HeelRocker | None = None) -> None:
         super().__init__(model, settings)
+        self.rocker = rocker if rocker is not None else HeelRocker()
         if not (math.isfinite(toe_off_lead_s) and toe_off_lead_s >= 0):
             raise ValueError(f'toe_off_lead_s {toe_off_lead_s}: expected a finite number >= 0')
         self.toe_off_lead_s = float(toe_off_lead_s)
@@ -141,8 +150,25 @@ class DoubleSupportPlant(Plant):
         k3 = f(x + 0.5 * h * k2)
         k4 = f(x + h * k3)
         x_rk4 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
-        self._rk4 = ca.Function('ds_rk4', [x, w, p, h], [x_rk4])
-        kernel = self._step_kernel(x, w, p, h, x_rk4)
+        if self.rocker.active:
+            # per internal step the toe point, its rate and acceleration in the stance
+            # ankle's frame at the step's start, middle and end (the RK4 stages)
+            P = ca.SX.sym('P', 18)
+
+            def fm(xx: ca.SX, j: int) -> ca.SX:
+                return self.ds.f_ode_moving(xx, w, P[6 * j:6 * j + 2], P[6 * j + 2:6 * j + 4],
+                                            P[6 * j + 4:6 * j + 6], om)
+
+            k1 = fm(x, 0)
+            k2 = fm(x + 0.5 * h * k1, 1)
+            k3 = fm(x + 0.5 * h * k2, 1)
+            k4 = fm(x + h * k3, 2)
+            x_rk4 = x + h / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+            self._rk4 = ca.Function('ds_rk4', [x, w, P, h], [x_rk4])
+            kernel = self._step_kernel_moving(x, w, P, h, x_rk4)
+        else:
+            self._rk4 = ca.Function('ds_rk4', [x, w, p, h], [x_rk4])
+            kernel = self._step_kernel(x, w, p, h, x_rk4)
         compiled = compile_function(kernel, 'plant_ds')
         self.compiled = compiled is not None
         """The double-support step runs as compiled C (else on CasADi's virtual machine)."""
@@ -150,6 +176,12 @@ class DoubleSupportPlant(Plant):
         self._periods: dict[int, FastFunction] = {}
         self.phase = Phase.SINGLE
         self.toe = np.zeros(2)
+        self.toe_flat = np.zeros(2)
+        """The toe point relative to the stance ankle's final (flat) position (m)."""
+        self.ankle_flat = np.zeros(2)
+        """The stance ankle's final (flat-foot) world position (m)."""
+        self._roll = (0.0, 0.0)
+        """``(t_start, t_flat)`` of the current step's heel rocker (s)."""
         self.heel_floor_m = -math.inf
         self.t_toe_off_s = -math.inf
         self.log = DoubleSupportLog()
@@ -183,16 +215,82 @@ class DoubleSupportPlant(Plant):
                        self.model.f_swing_ankle(z)[1])
         return ca.Function('gait_plant_ds_step', [x, w, p, h], [ca.vertcat(z, dz), y])
 
+    def _step_kernel_moving(self, x: ca.SX, w: ca.SX, P: ca.SX, h: ca.SX,
+                            x_rk4: ca.SX) -> ca.Function:
+        """``_step_kernel`` with the moving stance ankle: ``(x, w, P (18), h) -> (x1, y)``.
+
+        The position projected onto ``|a2 - p(t1)| = lf``, the rates onto ``G dz = n . p'(t1)``
+        (kinetic-energy metric), the forces with ``p''(t1)`` (``P[12:18]`` = the step's end).
+        """
+        ds = self.ds
+        p, dp, ddp = P[12:14], P[14:16], P[16:18]
+        c_before = ds.f_constraint(x_rk4[:_NZ], p)
+        z = x_rk4[:_NZ]
+        for _ in range(PROJECTION_ITERATIONS):
+            G = ds.f_constraint_jacobian(z, p).T
+            z = z - G * ds.f_constraint(z, p) / ca.dot(G, G)
+        G = ds.f_constraint_jacobian(z, p).T
+        B_inv_G = ca.solve(self.model.f_mass_matrix(z), G)
+        dz0 = x_rk4[_NZ:]
+        d = self.model.f_swing_ankle(z) - p
+        target = ca.dot(d, dp) / ca.sqrt(ca.dot(d, d))
+        dz = dz0 - B_inv_G * (ca.dot(G, dz0) - target) / ca.dot(G, B_inv_G)
+        sol = ds.f_forward_moving(z, dz, w, p, dp, ddp, 0.0)
+        ddz, lam = sol[:_NZ], sol[_NZ]
+        F = ds.f_toe_force(z, lam, w[5], p)
+        R1 = ds.f_stance_force_moving(z, dz, ddz, lam, w[5], p, ddp)
+        y = ca.vertcat(c_before, ds.f_constraint(z, p), F, R1,
+                       self.model.f_swing_ankle(z)[1])
+        return ca.Function('gait_plant_ds_step_m', [x, w, P, h], [ca.vertcat(z, dz), y])
+
+    def roll_offset(self, t: NDArray[np.float64] | float
+                    ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+        """The stance ankle's offset ``b``, ``b'``, ``b''`` (k, 2) at times ``t`` (s)."""
+        return self.rocker.offset(t, *self._roll)
+
+    def _toe_columns(self, t0: float, h: float, n: int) -> NDArray[np.float64]:
+        """(18, n): ``[p, p', p'']`` at each internal step's start, middle and end."""
+        times = t0 + h * np.arange(n)
+        out = np.empty((18, n))
+        for j, frac in enumerate((0.0, 0.5, 1.0)):
+            b, db, ddb = self.roll_offset(times + frac * h)
+            out[6 * j:6 * j + 2] = (self.toe_flat[None, :] - b).T
+            out[6 * j + 2:6 * j + 4] = -db.T
+            out[6 * j + 4:6 * j + 6] = -ddb.T
+        return out
+
+    def _set_roll_time(self) -> None:
+        """``toe`` and ``stance_ankle`` at ``t_s`` (the rocker's offset then)."""
+        if self.rocker.active:
+            b = self.roll_offset(self.t_s)[0][0]
+            self.toe = self.toe_flat - b
+            self.stance_ankle = self.ankle_flat + b
+
+    def _start_roll(self, plan: StepPlan | None) -> NDArray[np.float64]:
+        """The roll of a step that starts now: its window, ``b(t_s)`` (2,).
+
+        From the step start to the end of its toe contact; none without a plan.
+        """
+        if plan is None or not self.rocker.active:
+            self._roll = (0.0, 0.0)
+            return np.zeros(2)
+        self._roll = (float(plan.t_start_s), self._toe_off(plan))
+        return self.roll_offset(self.t_s)[0][0]
+
     def _period(self, n: int) -> FastFunction:
         """``(x0, w, toe, h) -> (X (10 x n), Y (7 x n))``: ``n`` steps in one call."""
         fast = self._periods.get(n)
         if fast is None:
             x0 = ca.MX.sym('x0', STATE_DIM)
             w = ca.MX.sym('w', N_INPUTS)
-            p = ca.MX.sym('p', 2)
             h = ca.MX.sym('h')
             acc = self._kernel.mapaccum('ds_steps', n, [0], [0])
-            xs, ys = acc(x0, ca.repmat(w, 1, n), ca.repmat(p, 1, n), ca.repmat(h, 1, n))
+            if self.rocker.active:   # (per-step toe columns)
+                p = ca.MX.sym('P', 18, n)
+                xs, ys = acc(x0, ca.repmat(w, 1, n), p, ca.repmat(h, 1, n))
+            else:
+                p = ca.MX.sym('p', 2)
+                xs, ys = acc(x0, ca.repmat(w, 1, n), ca.repmat(p, 1, n), ca.repmat(h, 1, n))
             fast = FastFunction(ca.Function(f'ds_{n}', [x0, w, p, h], [xs, ys]))
             if len(self._periods) >= 32:
                 self._periods.pop(next(iter(self._periods)))
@@ -210,7 +308,11 @@ class DoubleSupportPlant(Plant):
         self.log = DoubleSupportLog()
         z, dz = self.x[:_NZ], self.x[_NZ:]
         self.toe = self.ds.toe_point(z)
-        projected = self.ds.project_velocity(z, dz, self.toe)
+        b0 = self._start_roll(plan)
+        self.toe_flat = self.toe + b0
+        self.ankle_flat = self.stance_ankle - np.array([b0[0], 0.0])
+        self.stance_ankle = self.ankle_flat + b0
+        projected = self.ds.project_velocity(z, dz, self.toe)   # (b' = 0 at the start)
         self.log.start_rate_change = float(np.max(np.abs(projected - dz)))
         self.x = np.concatenate([z, projected])
         self._begin_double_support(plan)
@@ -223,6 +325,9 @@ class DoubleSupportPlant(Plant):
         """
         self.set_state(x, plan.stance, t_s)
         self.toe = self.ds.toe_point(self.x[:_NZ])
+        b = self._start_roll(plan)
+        self.toe_flat = self.toe + b
+        self.ankle_flat = self.stance_ankle - b
         self.phase = Phase.DOUBLE
         self.set_toe_off(self._toe_off(plan))
 
@@ -239,7 +344,10 @@ class DoubleSupportPlant(Plant):
         return max(float(plan.t_start_s), float(plan.t_toe_off_s) - self.toe_off_lead_s)
 
     def _begin_double_support(self, plan: StepPlan | None) -> None:
-        self.heel_floor_m = self.ds.heel_floor(self.x[:_NZ], self.toe)
+        # (relative to the flat stance ankle: the heel floor of the frame at the start plus
+        # the rocker's offset then)
+        self.heel_floor_m = self.ds.heel_floor(self.x[:_NZ], self.toe) + float(
+            self.stance_ankle[1] - self.ankle_flat[1])
         self.phase = Phase.DOUBLE
         self.set_toe_off(self._toe_off(plan) if plan is not None else -math.inf)
 
@@ -269,6 +377,11 @@ class DoubleSupportPlant(Plant):
         self.stance_ankle = np.array([swing[0], 0.0])
         self._below = False
         self.toe = hs.toe if hs.toe is not None else self.ds.toe_point(hs.z)
+        # the heel rocker: the new stance ankle lands pitched, at b(t_s) from its flat place
+        b0 = self._start_roll(plan if double else None)
+        self.ankle_flat = np.array([swing[0] - b0[0], 0.0])
+        self.stance_ankle = self.ankle_flat + b0
+        self.toe_flat = self.toe + b0
         self._begin_double_support(plan)
 
     # -- integration --------------------------------------------------------------------
@@ -307,8 +420,15 @@ class DoubleSupportPlant(Plant):
         rate = self.settings.internal_rate_hz
         n = max(1, math.ceil(duration_s * rate - 1e-9))
         h = duration_s / n
-        res = self._period(n).call(self.x, w, self.toe, h)
+        moving = self.rocker.active
+        if moving:
+            cols = self._toe_columns(self.t_s, h, n)
+            res = self._period(n).call(self.x, w, cols, h)
+        else:
+            res = self._period(n).call(self.x, w, self.toe, h)
         out, y = res[0].copy(), res[1].copy()
+        if moving:   # trailing ankle height relative to the flat stance ankle
+            y[:, 6] += self.roll_offset(self.t_s + h * np.arange(1, n + 1))[0][:, 1]
         if np.all(np.isfinite(out)) and np.all(np.abs(y[:, 1]) <= _PROJECTION_TOL_M):
             log = self.log
             log.max_constraint_m = max(log.max_constraint_m, float(np.max(np.abs(y[:, 0]))))
@@ -321,6 +441,7 @@ class DoubleSupportPlant(Plant):
             self.x = out[-1].copy()
             self.w = w.copy()
             self.t_s += duration_s
+            self._set_roll_time()
             return out
         return self._advance_double_stepwise(w, n, h)
 
@@ -336,26 +457,43 @@ class DoubleSupportPlant(Plant):
         heel_min = self.heel_floor_m - tol
         out = np.empty((n, STATE_DIM))
         x = self.x.copy()
+        moving = self.rocker.active
+        cols = self._toe_columns(self.t_s, h, n) if moving else None
         for i in range(n):
-            x = np.asarray(self._rk4(x, w, toe, h)).reshape(-1)
+            if cols is not None:
+                toe, dtoe, ddtoe = cols[12:14, i], cols[14:16, i], cols[16:18, i]
+                x = np.asarray(self._rk4(x, w, cols[:, i], h)).reshape(-1)
+            else:
+                x = np.asarray(self._rk4(x, w, toe, h)).reshape(-1)
             log.max_constraint_m = max(log.max_constraint_m,
                                        abs(ds.constraint(x[:_NZ], toe)))
             z = ds.project_position(x[:_NZ], toe)
-            dz = ds.project_velocity(z, x[_NZ:], toe)
+            if cols is not None:
+                dz = ds.project_velocity_moving(z, x[_NZ:], toe, dtoe)
+                ddz, lam = ds.forward_dynamics_moving(z, dz, w, toe, dtoe, ddtoe)
+                R1 = np.asarray(ds.f_stance_force_moving(z, dz, ddz, lam, w[5], toe,
+                                                         ddtoe)).reshape(2)
+                lift = float(self.model.f_swing_ankle(z)[1]) + float(
+                    self.toe_flat[1] - toe[1])
+            else:
+                dz = ds.project_velocity(z, x[_NZ:], toe)
+                ddz, lam = ds.forward_dynamics(z, dz, w, toe)
+                R1 = ds.stance_force(z, dz, ddz, lam, w[5], toe)
+                lift = float(self.model.f_swing_ankle(z)[1])
             x = np.concatenate([z, dz])
             out[i] = x
-            ddz, lam = ds.forward_dynamics(z, dz, w, toe)
             F = ds.toe_force(z, lam, w[5], toe)
             log.times_s.append(self.t_s + (i + 1) * h)
             log.toe_force.append(F)
-            log.stance_force.append(ds.stance_force(z, dz, ddz, lam, w[5], toe))
+            log.stance_force.append(R1)
             if F[1] < 0.0:
                 log.tension_samples += 1
-            if float(self.model.f_swing_ankle(z)[1]) < heel_min:
+            if lift < heel_min:
                 log.heel_samples += 1
         self.x = out[-1].copy()
         self.w = w.copy()
         self.t_s += duration_s
+        self._set_roll_time()
         return out
 
     # -- outputs --------------------------------------------------------------------------
@@ -369,4 +507,6 @@ class DoubleSupportPlant(Plant):
 
     def toe_world(self) -> NDArray[np.float64]:
         """The current toe point in the world model plane (m)."""
+        if self.rocker.active:
+            return self.ankle_flat + self.toe_flat
         return self.stance_ankle + self.toe

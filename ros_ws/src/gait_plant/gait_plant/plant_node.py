@@ -95,9 +95,11 @@ from gait_contract.topics import (
 from gait_model.config import ModelConfig
 from gait_model.double_support import (
     FOOT_PARAMETERS,
+    HEEL_ROCKER_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
     foot_geometry,
+    heel_rocker,
 )
 from gait_plant.double_support import DoubleSupportPlant
 from gait_plant.fall import FallLimits, fall_reason
@@ -201,8 +203,9 @@ class PlantNode:
             lead = float(ctx.parameter(TOE_OFF_LEAD_KEY))
             if not (math.isfinite(lead) and lead >= 0.0):
                 raise ConfigError(TOE_OFF_LEAD_KEY, lead, 'a finite number >= 0')
+            rocker = heel_rocker(ctx.parameter(HEEL_ROCKER_KEY), model.params.height_m, foot)
             self.plant = DoubleSupportPlant(model, self.settings, foot=foot,
-                                            toe_off_lead_s=lead)
+                                            toe_off_lead_s=lead, rocker=rocker)
             self._pub_diag = ctx.create_publisher(DIAGNOSTICS)
         else:
             self.plant = Plant(model, self.settings)
