@@ -244,7 +244,9 @@ class HeelRocker:
             z = np.zeros(tt.size)
             return z, z.copy(), z.copy()
         s = (tt - float(t_start)) / T
-        inside = (s > 0.0) & (s < 1.0)
+        # (the acceleration jumps at both ends: the value of the interval that starts at
+        # ``t``, i.e. from the right: -6 theta0 / T^2 at ``t_start``, 0 at ``t_flat``)
+        inside = (s >= 0.0) & (s < 1.0)
         s = np.clip(s, 0.0, 1.0)
         th0 = self.pitch_rad
         theta = th0 * (1.0 - (3.0 * s**2 - 2.0 * s**3))
