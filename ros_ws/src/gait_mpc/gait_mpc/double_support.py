@@ -914,10 +914,23 @@ class DoubleSupportMpc(Presolving):
         t = float(plan.t_start_s) if t_s is None else float(t_s)
         self.toe_flat = self.toe + self.rocker.offset(t, *self._roll)[0][0]
 
-    def knot_toes(self, times_s: NDArray[np.float64]) -> NDArray[np.float64]:
-        """(k, 6) ``[p, p', p'']`` of the toe relative to the stance ankle at ``times_s``."""
+    def knot_toes(self, times_s: NDArray[np.float64], h: NDArray[np.float64] | None = None
+                  ) -> NDArray[np.float64]:
+        """(k, 6) ``[p, p', p'']`` of the toe relative to the stance ankle at ``times_s``.
+
+        With the interval lengths ``h`` (k-1,) the acceleration of knot ``k < N`` is the
+        average over interval ``k``, ``(p'_{k+1} - p'_k) / h_k``, as the double integrator
+        of the piecewise-constant accelerations needs (the velocities at the knots exact);
+        the roll's acceleration changes sign within a double support of one or two intervals.
+        """
         b, db, ddb = self.rocker.offset(times_s, *self._roll)
-        return np.hstack([self.toe_flat[None, :] - b, -db, -ddb])
+        out = np.hstack([self.toe_flat[None, :] - b, -db, -ddb])
+        if h is not None:
+            hh = np.asarray(h, dtype=float)
+            ok = hh > 1e-9
+            avg = np.diff(out[:, 2:4], axis=0) / np.where(ok, hh, 1.0)[:, None]
+            out[:-1, 4:6] = np.where(ok[:, None], avg, out[:-1, 4:6])
+        return out
 
     def solve(self, t_s: float, x: NDArray[np.float64], plan: StepPlan) -> SolveResult:
         """One control step from the measured state ``x`` (10,) to the end of ``plan``.
@@ -966,7 +979,7 @@ class DoubleSupportMpc(Presolving):
                             w_track, self.ds_settings.regularisation])
         knot_toe = None
         if self.rocker.active:
-            knot_toe = self.knot_toes(np.concatenate([[t_s], t_s + tau]))
+            knot_toe = self.knot_toes(np.concatenate([[t_s], t_s + tau]), h)
         p = ocp.layout.params(x0=x, zT=plan.zT, dzT=plan.dzT, h=h, rate_scale=rate_scale,
                               delta=delta, w_prev=w_prev, weights=weights, mask=mask, ref=ref,
                               toe=self.toe, knot_toe=knot_toe)
@@ -1075,7 +1088,7 @@ class DoubleSupportMpc(Presolving):
         lay = self.ocp.layout
         blocks = lay.unpack(prev['v'], self.ocp.torque_scale)
         out = []
-        toes = (self.knot_toes(np.concatenate([[prev['t']], prev['t'] + prev['tau'][:-1]]))
+        toes = (self.knot_toes(np.concatenate([[prev['t']], prev['t'] + prev['tau']]))
                 if self.rocker.active else None)
         for k in range(lay.knots):
             toe = self.toe if toes is None else toes[k, :2]
