@@ -27,7 +27,7 @@ mocap_playback:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
+      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (every value > 0 measured worse: docs/speeds.md)
 reference:
   ros__parameters:
     subject:
@@ -58,7 +58,7 @@ mpc:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
+      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (every value > 0 measured worse: docs/speeds.md)
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -137,7 +137,7 @@ plant:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
+      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (every value > 0 measured worse: docs/speeds.md)
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0
