@@ -825,7 +825,7 @@ class DoubleSupportMpc(Presolving):
         '_prev', '_w_prev', '_stance', '_step', '_x_start', 'toe', 'toe_flat', '_roll',
         'solves', 'failures',
         'deadline_misses', 'rti_fallbacks', 'rti_unconverged', '_fallback_streak',
-        '_heel_low')
+        '_heel_low', '_swing_end_height')
     """What ``prepare`` leaves as it was (``Presolving``); it uses the plan and the toe point
     of ``x_start`` only."""
 
@@ -873,6 +873,10 @@ class DoubleSupportMpc(Presolving):
         self._f_sw = model.f_swing_ankle
         self._fast_sw = FastFunction(model.f_swing_ankle)
         self._heel_low: float | None = None
+        self._swing_end_height: float | None = None
+        """The swing ankle's height at the step's end posture (m; per step)."""
+        self._weights_of: tuple[DoubleSupportSettings, NDArray[np.float64]] | None = None
+        """``ds_settings.tracking_weights`` and the settings they are of."""
         self.solves = 0
         self.failures = 0
         self.deadline_misses = 0
@@ -883,6 +887,7 @@ class DoubleSupportMpc(Presolving):
         self._nominal = {}
         self._fallback_streak = 0
         self._heel_low = None
+        self._swing_end_height = None
         self._restarted: set[int] = set()
         self._prev: dict[str, Any] | None = None
         self._w_prev: NDArray[np.float64] | None = None
@@ -908,6 +913,7 @@ class DoubleSupportMpc(Presolving):
         self._x_start = x.copy()
         self.toe = self.ds.toe_point(x[:_NZ])
         self._heel_low = None
+        self._swing_end_height = None
         # heel rocker: the toe is fixed on the ground, relative to the stance ankle's flat
         # position it is b(t) + the toe point at the first solve (at the heel strike)
         self._roll = (float(plan.t_start_s), float(plan.t_toe_off_s))
@@ -970,7 +976,10 @@ class DoubleSupportMpc(Presolving):
         mask = np.zeros(_NZ)
         ref = np.zeros((_NZ, n))
         w_track = 0.0
-        w_coord = self.ds_settings.tracking_weights
+        cached = self._weights_of
+        if cached is None or cached[0] is not self.ds_settings:
+            cached = self._weights_of = (self.ds_settings, self.ds_settings.tracking_weights)
+        w_coord = cached[1]
         if self.reference is not None and w_coord.max() > 0:
             w_track = float(w_coord.max())
             mask = np.sqrt(w_coord / w_track)
@@ -1125,7 +1134,9 @@ class DoubleSupportMpc(Presolving):
             heel = self.ds.heel_floor(z_start, self.toe) - self.ds_settings.heel_tolerance_m
             self._heel_low = heel
         t_off = min(max(plan.t_toe_off_s, plan.t_start_s), plan.t_end_s)
-        y_T = self._height(plan.zT)
+        y_T = self._swing_end_height
+        if y_T is None:   # (per step: the end posture is fixed)
+            y_T = self._swing_end_height = self._height(plan.zT)
         y0 = -s.ground_tolerance_m
         yT = min(0.0, y_T) - s.ground_tolerance_m
         span = max(plan.t_end_s - t_off, 1e-9)
