@@ -237,3 +237,26 @@ def test_double_support_plans_are_the_landing_consistent_ones() -> None:
         PlaybackNode(FakeContext(phases='double'))
     with pytest.raises(ConfigError, match=r'double_support\.landing'):
         PlaybackNode(FakeContext(phases='double-support', **{'double_support.landing': 'x'}))
+
+
+def test_prerendered_records_are_the_ones_built_on_demand() -> None:
+    """The node builds every sample's records at start-up; they equal fresh ones."""
+    from gait_contract.topics import MARKER_ARRAY
+    from gait_record.record_cdr import encode
+
+    ctx = FakeContext(steps=2)
+    node = PlaybackNode(ctx)
+    fresh = PlaybackNode(FakeContext(steps=2, publish_markers=False)).playback
+    pb = node.playback
+    for k in (0, pb.n_samples // 2, pb.n_samples - 1):
+        assert pb.segment_angles(k) is pb.segment_angles(k)      # kept, not rebuilt
+        a, b = pb.segment_angles(k), fresh.segment_angles(k)
+        assert a.stamp_s == b.stamp_s
+        np.testing.assert_array_equal(a.position, b.position)
+        np.testing.assert_array_equal(a.velocity, b.velocity)
+        m = pb.markers(k)
+        assert m is pb.markers(k)
+        assert encode(m, MARKER_ARRAY) == encode(fresh.markers(k), MARKER_ARRAY)   # same bytes
+    ctx.run(pb.stamps_s[-1] + 0.1)
+    sent = [r for _, r in ctx.published[MOCAP_MARKERS.name]]
+    assert len(sent) == pb.n_samples and all(r is pb.markers(k) for k, r in enumerate(sent))

@@ -239,3 +239,35 @@ def test_bad_phase_or_lead_is_refused() -> None:
     with pytest.raises(GaitInputError, match='toe_off_lead_s'):
         ReferenceNode(FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double-support',
                                    TOE_OFF_LEAD_KEY: -0.1}))
+
+
+def test_a_step_evaluated_at_once_equals_it_sample_by_sample() -> None:
+    """``PhasedStep.evaluate`` on an array (the node's per-step table) equals scalar calls."""
+    from gait_reference.phased import phased_step
+
+    B1, A = linearisation(ModelConfig().parameters())
+    dz0 = np.array([0.1, -1.2, 2.0, -0.5, 1.5])
+    dzT = np.array([-0.2, -0.8, 1.0, -1.5, 0.5])
+    step = phased_step(B1, A, Z0, dz0, ZT, dzT, 0.6, 0.155)
+    t = np.concatenate([np.linspace(0.0, 0.6, 61), [0.155, 0.7]])   # the joint, past the end
+    z, dz = step.evaluate(t)
+    assert z.shape == dz.shape == (t.size, 5)
+    for i, ti in enumerate(t):
+        zi, dzi = step.evaluate(float(ti))
+        np.testing.assert_allclose(z[i], zi, rtol=0, atol=1e-13)
+        np.testing.assert_allclose(dz[i], dzi, rtol=0, atol=1e-12)
+
+
+def test_off_tick_times_are_evaluated_directly() -> None:
+    """A timer that fires between the control ticks (realtime jitter) gets the exact value."""
+    ctx = FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'seed'})
+    ReferenceNode(ctx)
+    ctx.subs[STEP_PLAN.name](_plan(0, Stance.RIGHT, 0.0, 0.5, Z0, ZT))
+    (_, cb), = ctx.timers
+    B1, A = linearisation(ModelConfig().parameters())
+    whole = ballistic_step(B1, A, Z0, ZT, 0.5)
+    for t in (0.1, 0.1234, 0.25, 0.3333):
+        ctx.t = t
+        cb()
+        z = coordinates_from_segments(_angles(ctx)[-1].position, Stance.RIGHT)
+        np.testing.assert_allclose(z, whole.evaluate(t)[0], rtol=0, atol=1e-12)

@@ -195,6 +195,8 @@ class Playback:
             self.period_s = 1.0 / rate_hz
         stance = schedule.plans[0].stance.label
         self.x_offset_m = float(kin.points[f'{stance}_ankle'][first, 0])
+        self._angles: list[JointStateRecord | None] = [None] * self.n_samples
+        self._markers: list[MarkerArrayRecord | None] = [None] * self.n_samples
 
     @property
     def stamps_s(self) -> NDArray[np.float64]:
@@ -212,13 +214,31 @@ class Playback:
 
     def segment_angles(self, k: int) -> JointStateRecord:
         """Sample ``k`` as a ``/mocap/segment_angles`` record (rad, rad/s, order SEGMENTS)."""
-        return JointStateRecord(stamp_s=float(self._w.stamps[k]), names=SEGMENTS,
-                                position=self._w.angles[k], velocity=self._w.rates[k])
+        record = self._angles[k]
+        if record is None:
+            record = self._angles[k] = JointStateRecord(
+                stamp_s=float(self._w.stamps[k]), names=SEGMENTS,
+                position=self._w.angles[k], velocity=self._w.rates[k])
+        return record
 
     def markers(self, k: int) -> MarkerArrayRecord:
         """Sample ``k`` as a ``/mocap/markers`` stick figure (world frame REP-103)."""
-        return stick_figure({name: p[k] for name, p in self._w.points.items()},
-                            float(self._w.stamps[k]), x_offset_m=self.x_offset_m)
+        record = self._markers[k]
+        if record is None:
+            record = self._markers[k] = stick_figure(
+                {name: p[k] for name, p in self._w.points.items()},
+                float(self._w.stamps[k]), x_offset_m=self.x_offset_m)
+        return record
+
+    def prerender(self, *, markers: bool = True) -> None:
+        """Build every sample's records now; they are kept for ``segment_angles``/``markers``.
+
+        A playback node does this at start-up, so that a tick of the walk only publishes.
+        """
+        for k in range(self.n_samples):
+            self.segment_angles(k)
+            if markers:
+                self.markers(k)
 
     def due(self, start: int, now_s: float) -> range:
         """Indices ``start <= k`` of samples stamped at or before ``now_s`` (run clock)."""

@@ -126,6 +126,7 @@ class PlaybackNode:
                 f'steps={len(self.plans)}: at most {STEP_PLAN.qos.depth} steps per run (the '
                 'latched step-plan history); split the walk with first_step')
         self._markers = bool(ctx.parameter('publish_markers'))
+        self.playback.prerender(markers=self._markers)   # (start-up: a tick only publishes)
         self._angles_pub = ctx.create_publisher(MOCAP_SEGMENT_ANGLES)
         self._markers_pub = ctx.create_publisher(MOCAP_MARKERS) if self._markers else None
         plan_pub = ctx.create_publisher(STEP_PLAN)

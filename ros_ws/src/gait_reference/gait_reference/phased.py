@@ -58,11 +58,28 @@ class PhasedStep:
     single: BallisticStep
     """The ballistic piece, its time measured from ``t_ds``."""
 
-    def evaluate(self, t: float) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-        """Posture (rad) and rates (rad/s), shape (5,), at ``t`` (s from the step start)."""
-        if t < self.t_ds:
-            return hermite(t, self.duration_s, self.z0, self.dz0, self.zT, self.dzT)
-        return self.single.evaluate(min(t, self.duration_s) - self.t_ds)
+    def evaluate(self, t: ArrayLike) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """Posture (rad) and rates (rad/s) at ``t`` (s from the step start).
+
+        Shapes: (5,) each for a scalar ``t``, (k, 5) for k times.
+        """
+        tt = np.asarray(t, dtype=float)
+        if tt.ndim == 0:
+            if tt < self.t_ds:
+                return hermite(tt, self.duration_s, self.z0, self.dz0, self.zT, self.dzT)
+            return self.single.evaluate(min(float(tt), self.duration_s) - self.t_ds)
+        tt = tt.reshape(-1)
+        z = np.empty((tt.size, 5))
+        dz = np.empty((tt.size, 5))
+        first = tt < self.t_ds
+        if first.any():
+            z[first], dz[first] = hermite(tt[first], self.duration_s, self.z0, self.dz0,
+                                          self.zT, self.dzT)
+        if not first.all():
+            rest = ~first
+            z[rest], dz[rest] = self.single.evaluate(
+                np.minimum(tt[rest], self.duration_s) - self.t_ds)
+        return z, dz
 
 
 def phased_step(B1: ArrayLike, A: ArrayLike, z0: ArrayLike, dz0: ArrayLike, zT: ArrayLike,

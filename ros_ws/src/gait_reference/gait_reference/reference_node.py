@@ -63,6 +63,10 @@ class ReferenceNode:
         self._plans: list[StepPlan] = []
         self._starts: list[float] = []
         self._steps: dict[int, BallisticStep | PhasedStep | None] = {}   # by plan index
+        self._rate = rate
+        self._samples: dict[int, tuple[int, np.ndarray, np.ndarray]] = {}
+        """Per plan index: the first tick ``k0`` (at ``k / rate_hz`` s) and the reference
+        (coordinates, rad and rad/s) at every tick of the step, evaluated at once."""
         self._warn_once = WarnOnce(ctx)
         self.published = 0
         self.skipped_plans = 0
@@ -84,6 +88,8 @@ class ReferenceNode:
         """Ready (``/gait/ready``) once it holds every plan the playback announced."""
         if (not self.ready and self._steps_expected is not None
                 and len(self._plans) >= self._steps_expected):
+            for plan in self._plans:   # (start-up: a tick of the walk only publishes)
+                self._sampled(plan)
             self.ready = True
             self._pub_ready.publish(ready_record(self._ctx.name, float(self._ctx.now_s())))
 
@@ -101,6 +107,7 @@ class ReferenceNode:
                 del self._plans[i]
                 del self._starts[i]
                 self._steps.pop(plan.index, None)
+                self._samples.pop(plan.index, None)
                 break
         pos = bisect.bisect_right(self._starts, plan.t_start_s)
         self._plans.insert(pos, plan)
@@ -123,6 +130,21 @@ class ReferenceNode:
             self._steps[plan.index] = step
         return self._steps[plan.index]
 
+    def _sampled(self, plan: StepPlan) -> tuple[int, np.ndarray, np.ndarray] | None:
+        """The reference of ``plan`` at every control tick of the step (``_samples``)."""
+        entry = self._samples.get(plan.index)
+        if entry is None:
+            step = self._step_for(plan)
+            if step is None:
+                return None
+            k0 = int(np.ceil(plan.t_start_s * self._rate - 1e-6))
+            k1 = int(np.floor(plan.t_end_s * self._rate + 1e-6))
+            tau = np.clip(np.arange(k0, k1 + 1) / self._rate - plan.t_start_s, 0.0,
+                          plan.duration_s)
+            z, dz = step.evaluate(tau)
+            entry = self._samples[plan.index] = (k0, np.atleast_2d(z), np.atleast_2d(dz))
+        return entry
+
     def _active(self, t: float) -> StepPlan | None:
         pos = bisect.bisect_right(self._starts, t) - 1
         if pos < 0:
@@ -140,8 +162,14 @@ class ReferenceNode:
         step = self._step_for(plan)
         if step is None:
             return
-        tau = min(max(t - plan.t_start_s, 0.0), plan.duration_s)
-        z, dz = step.evaluate(tau)
+        entry = self._sampled(plan)
+        k = round(t * self._rate)
+        if entry is not None and abs(t * self._rate - k) <= 1e-6 and \
+                0 <= k - entry[0] < len(entry[1]):
+            z, dz = entry[1][k - entry[0]], entry[2][k - entry[0]]   # (a tick of the step)
+        else:
+            tau = min(max(t - plan.t_start_s, 0.0), plan.duration_s)
+            z, dz = step.evaluate(tau)
         self._pub.publish(JointStateRecord(
             stamp_s=t,
             names=SEGMENTS,
