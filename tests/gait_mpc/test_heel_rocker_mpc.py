@@ -10,7 +10,7 @@ import pytest
 from gait_contract.errors import ConfigError
 from gait_mocap.playback import load_schedule
 from gait_model.config import ModelConfig
-from gait_model.double_support import HEEL_ROCKER_KEY
+from gait_model.double_support import HEEL_ROCKER_KEY, HEEL_ROCKER_PROFILE_KEY
 from gait_mpc.double_support import (
     DoubleSupportMpc,
     DoubleSupportSettings,
@@ -154,3 +154,51 @@ def test_one_solve_keeps_the_moving_toe_and_the_fictitious_force(step) -> None:
     drift = knot[1:, 1] - mpc.toe[1]
     base = mpc._heel_low
     assert np.allclose(low[1:n_ds], base + drift[1:n_ds])
+
+
+def test_the_profile_is_read_by_the_nodes_and_checked() -> None:
+    from gait_mpc.mpc_node import MpcNode
+    from gait_plant.plant_node import PlantNode
+    from tests.fake_context import Bus, FakeContext
+
+    assert DoubleSupportSettings.PARAMETERS[HEEL_ROCKER_PROFILE_KEY] == 'smoothstep'
+    with pytest.raises(ConfigError, match='heel_rocker_profile'):
+        DoubleSupportSettings(heel_rocker_profile='linear')
+    ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0}
+    fast = {**ds, 'mpc.jit': False, 'mpc.knots': 6}
+    q = {HEEL_ROCKER_PROFILE_KEY: 'quadratic'}
+    plant = PlantNode(FakeContext(PlantNode, Bus(), {**ds, **q}))
+    mpc = MpcNode(FakeContext(MpcNode, Bus(), {**fast, **q}))
+    assert plant.plant.rocker.profile == mpc.mpc.rocker.profile == 'quadratic'
+    assert plant.plant.rocker == mpc.mpc.rocker
+    assert PlantNode(FakeContext(PlantNode, Bus(), ds)).plant.rocker.profile == 'smoothstep'
+    for node, over in ((PlantNode, ds), (MpcNode, fast)):
+        with pytest.raises(ConfigError, match='heel_rocker_profile'):
+            node(FakeContext(node, Bus(), {**over, HEEL_ROCKER_PROFILE_KEY: 'cubic'}))
+
+
+def test_prepare_projects_the_nominal_start_onto_the_rolling_frame(step) -> None:
+    model, target, x0 = step
+    smooth = DoubleSupportMpc(model, SETTINGS, DoubleSupportSettings(heel_rocker_pitch_deg=5.0))
+    assert smooth.start_ankle_velocity(target) is None      # lands at rest: unchanged
+    dss = DoubleSupportSettings(heel_rocker_pitch_deg=5.0, heel_rocker_profile='quadratic')
+    mpc = DoubleSupportMpc(model, SETTINGS, dss)
+    v0 = mpc.start_ankle_velocity(target)
+    t_flat = max(target.t_start_s, target.t_toe_off_s - dss.toe_off_lead_s)
+    assert np.allclose(v0, mpc.rocker.offset(target.t_start_s, target.t_start_s, t_flat)[1][0])
+    assert np.linalg.norm(v0) > 0.1
+    ds = mpc.ds
+    toe = ds.toe_point(x0[:5])
+    # the nominal start (the pinned landing map) is at rest on the toe, not rolling
+    assert abs(float(ds.f_constraint_rate(x0[:5], x0[5:], toe))) < 1e-9
+    assert abs(float(ds.f_constraint_rate_moving(x0[:5], x0[5:], toe, -v0))) > 1e-3
+    r = mpc.prepare(target, x0)
+    assert r.success, r.solver_status
+    assert mpc.start_projection[target.index] > 0.0
+    nominal = mpc._nominal[target.index]
+    blocks = mpc.ocp.layout.unpack(nominal['v'], mpc.ocp.torque_scale)
+    z0, dz0 = blocks['z'][0], blocks['dz'][0]
+    assert np.allclose(z0, x0[:5])
+    assert abs(float(ds.f_constraint_rate_moving(z0, dz0, toe, -v0))) < 1e-9
+    # the projection is the plant's (kinetic-energy metric)
+    assert np.allclose(dz0, ds.project_velocity_moving(x0[:5], x0[5:], toe, -v0), atol=1e-9)

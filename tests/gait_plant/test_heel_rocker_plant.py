@@ -116,3 +116,50 @@ def test_heel_strike_lands_pitched_and_rolls_in_the_next_step() -> None:
     p.advance(W * 0.2, 0.12)
     assert p.phase == Phase.SINGLE and np.allclose(p.stance_ankle, p.ankle_flat)
     assert np.allclose(p.toe_world(), toe_w)
+
+
+def _quadratic(pitch_deg: float, impact: str = 'relabel') -> DoubleSupportPlant:
+    return DoubleSupportPlant(MODEL, PlantSettings(impact=impact),
+                              rocker=heel_rocker(pitch_deg, H, None, profile='quadratic'))
+
+
+def test_quadratic_roll_starts_moving_and_the_start_rates_follow_it() -> None:
+    p = _quadratic(10.0)
+    p.reset(_plan(toe_off_s=0.1))
+    v0 = p.rocker.offset(0.0, 0.0, 0.1)[1][0]
+    assert np.linalg.norm(v0) > 0.2 and np.array_equal(p._landing_velocity(), v0)
+    # the rates are in the moving frame: G dz = n . p', p' = -b'
+    assert abs(float(p.ds.f_constraint_rate_moving(p.x[:5], p.x[5:], p.toe, -v0))) < 1e-12
+    assert abs(float(p.ds.f_constraint_rate(p.x[:5], p.x[5:], p.toe))) > 1e-3
+    toe_w = p.toe_world().copy()
+    for _ in range(10):
+        p.advance(W, 0.01)
+        assert np.allclose(p.toe_world(), toe_w, atol=1e-15)
+        assert abs(p.ds.constraint(p.x[:5], p.toe)) < 1e-9
+    assert p.phase == Phase.SINGLE and np.allclose(p.stance_ankle, p.ankle_flat)
+    # smoothstep lands at rest: the pinned start projection, as before
+    s = _plant(10.0)
+    s.reset(_plan(toe_off_s=0.1))
+    assert s._landing_velocity() is None
+
+
+@pytest.mark.parametrize('impact', ['relabel', 'impact'])
+def test_quadratic_heel_strike_lands_rolling(impact) -> None:
+    p = _quadratic(10.0, impact)
+    p.reset(_plan(toe_off_s=0.1))
+    for _ in range(30):
+        p.advance(W * 0.2, 0.01)
+    z_old, dz_old = p.x[:5].copy(), p.x[5:].copy()
+    nxt = _plan(toe_off_s=0.12, index=1, t0=p.t_s, stance=Stance.LEFT)
+    p.change_stance(Stance.LEFT, nxt)
+    hs = p.log.heel_strikes[-1]
+    v = p.rocker.offset(p.t_s, p.t_s, p.t_s + 0.12)[1][0]
+    assert np.linalg.norm(v) > 0.1
+    assert abs(float(p.ds.f_constraint_rate_moving(p.x[:5], p.x[5:], p.toe, -v))) < 1e-10
+    # the same map as gait_model's heel strike with the landing ankle's b'
+    from gait_model.double_support import heel_strike
+    ref = heel_strike(p.ds, z_old, dz_old, mode=impact, lock_knee=True, landing_velocity=v)
+    assert np.array_equal(hs.dz, ref.dz) and np.array_equal(p.x[5:], ref.dz)
+    toe_w = p.toe_world().copy()
+    p.advance(W * 0.2, 0.12)
+    assert p.phase == Phase.SINGLE and np.allclose(p.toe_world(), toe_w)

@@ -28,6 +28,7 @@ mocap_playback:
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
+      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
 reference:
   ros__parameters:
     subject:
@@ -59,6 +60,7 @@ mpc:
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
+      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -138,6 +140,7 @@ plant:
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
+      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0

@@ -63,6 +63,8 @@ __all__ = [
     'BALL_REACH_FRACTION',
     'FOOT_PARAMETERS',
     'HEEL_ROCKER_KEY',
+    'HEEL_ROCKER_PROFILES',
+    'HEEL_ROCKER_PROFILE_KEY',
     'HEEL_STRIKE_MODES',
     'LANDINGS',
     'MAX_LIFT',
@@ -161,11 +163,13 @@ class FootGeometry:
 FOOT_PARAMETERS: dict[str, Any] = {
     'model.foot_length_m': 0.0, 'model.toe_reach_fraction': TOE_TIP_REACH_FRACTION,
     'model.ankle_height_m': 0.0, 'model.heel_rocker_pitch_deg': 0.0,
+    'model.heel_rocker_profile': 'smoothstep',
 }
 """The trailing foot of double support (the keys and defaults of
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
 nodes; 0 = from the subject's height), and the stance foot's heel rocker
-(``HEEL_ROCKER_KEY``, deg, 0 = off; the MPC and the plant read it)."""
+(``HEEL_ROCKER_KEY``, deg, 0 = off, and ``HEEL_ROCKER_PROFILE_KEY``; the MPC and the plant
+read them)."""
 
 
 def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
@@ -185,6 +189,25 @@ HEEL_BACK_FRACTION = 0.23
 """Heel point behind the ankle, in anatomical foot lengths (0.152 H)."""
 MAX_HEEL_ROCKER_DEG = 60.0
 """The pitch at the heel strike must be below this (deg)."""
+HEEL_ROCKER_PROFILE_KEY = 'model.heel_rocker_profile'
+"""The parameter key of the roll's pitch profile (``HEEL_ROCKER_PROFILES``)."""
+HEEL_ROCKER_PROFILES: tuple[str, ...] = ('smoothstep', 'quadratic')
+"""``theta(s) / theta0``: ``'smoothstep'`` = ``1 - (3 s^2 - 2 s^3)`` (the default: no rate at
+the strike or at foot flat); ``'quadratic'`` = ``(1 - s)^2`` (the foot lands rolling, rate
+``-2 theta0 / T`` at the strike, constant acceleration ``2 theta0 / T^2``, no rate at foot
+flat)."""
+
+
+def check_heel_rocker_profile(value: Any) -> str:
+    """``model.heel_rocker_profile`` checked: one of ``HEEL_ROCKER_PROFILES``.
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    if not isinstance(value, str) or value not in HEEL_ROCKER_PROFILES:
+        raise ConfigError(HEEL_ROCKER_PROFILE_KEY, value, 'one of ' + ', '.join(
+            HEEL_ROCKER_PROFILES))
+    return value
 
 
 def check_heel_rocker_pitch(value: Any) -> float:
@@ -210,7 +233,9 @@ class HeelRocker:
     positive) is ``theta(t) = pitch_rad (1 - smoothstep(s))``, ``smoothstep(s) = 3 s^2 -
     2 s^3``, ``s = (t - t_start) / (t_flat - t_start)`` clipped to ``[0, 1]``: from the heel
     strike ``t_start`` to the end of the toe contact ``t_flat`` (foot flat), zero rate at
-    both ends. With the foot flat the ankle is ``r0 = (heel_back_m, ankle_height_m)`` from
+    both ends; ``profile='quadratic'``: ``theta = pitch_rad (1 - s)^2`` (the foot lands
+    rolling, rate ``-2 pitch_rad / T`` at ``t_start``, none at ``t_flat``). With the foot
+    flat the ankle is ``r0 = (heel_back_m, ankle_height_m)`` from
     the heel; at pitch ``theta`` it is ``R(theta) r0`` (counter-clockwise). The stance
     ankle's offset from its final (flat) position is ``b(t) = R(theta(t)) r0 - r0``; ``b = 0``
     once flat (single support is the pinned model).
@@ -219,11 +244,16 @@ class HeelRocker:
         pitch_rad: ``theta0`` (rad), 0 = off (the pinned stance ankle).
         heel_back_m: the ankle in front of the heel point (m), ``0.23 * 0.152 H``.
         ankle_height_m: the ankle above the heel point (m), the foot's ankle height.
+        profile: one of ``HEEL_ROCKER_PROFILES`` (default ``'smoothstep'``).
     """
 
     pitch_rad: float = 0.0
     heel_back_m: float = 0.0
     ankle_height_m: float = 0.0
+    profile: str = 'smoothstep'
+
+    def __post_init__(self) -> None:
+        check_heel_rocker_profile(self.profile)
 
     @property
     def active(self) -> bool:
@@ -249,6 +279,13 @@ class HeelRocker:
         inside = (s >= 0.0) & (s < 1.0)
         s = np.clip(s, 0.0, 1.0)
         th0 = self.pitch_rad
+        if self.profile == 'quadratic':
+            # (the rate from the right at ``t_start``: -2 theta0 / T; before it the foot is
+            # at theta0 without rate)
+            theta = th0 * (1.0 - s)**2
+            dtheta = np.where(inside, -2.0 * th0 * (1.0 - s) / T, 0.0)
+            ddtheta = np.where(inside, 2.0 * th0 / T**2, 0.0)
+            return theta, dtheta, ddtheta
         theta = th0 * (1.0 - (3.0 * s**2 - 2.0 * s**3))
         dtheta = np.where(inside, -th0 * 6.0 * s * (1.0 - s) / T, 0.0)
         ddtheta = np.where(inside, -th0 * (6.0 - 12.0 * s) / T**2, 0.0)
@@ -274,20 +311,23 @@ class HeelRocker:
         return b, db, ddb
 
 
-def heel_rocker(pitch_deg: float, height_m: float, foot: FootGeometry | None = None
-                ) -> HeelRocker:
+def heel_rocker(pitch_deg: float, height_m: float, foot: FootGeometry | None = None,
+                profile: str = 'smoothstep') -> HeelRocker:
     """The heel rocker of a subject of ``height_m`` (m) with ``pitch_deg`` at heel strike.
 
     Heel point ``0.23 * 0.152 H`` behind and the ankle height (``foot.ankle_height_m``,
     default ``0.039 H``) below the ankle.
 
     Raises:
-        ConfigError: ``pitch_deg`` not in ``[0, 60)``.
+        ConfigError: ``pitch_deg`` not in ``[0, 60)``, or ``profile`` not one of
+            ``HEEL_ROCKER_PROFILES``.
     """
     deg = check_heel_rocker_pitch(pitch_deg)
+    prof = check_heel_rocker_profile(profile)
     h = float(height_m)
     ha = foot.ankle_height_m if foot is not None else _ANKLE_HEIGHT_FRACTION * h
-    return HeelRocker(math.radians(deg), HEEL_BACK_FRACTION * _FOOT_LENGTH_FRACTION * h, ha)
+    return HeelRocker(math.radians(deg), HEEL_BACK_FRACTION * _FOOT_LENGTH_FRACTION * h, ha,
+                      prof)
 
 
 @dataclass(frozen=True)
@@ -617,7 +657,8 @@ def build_double_support(model: BipedModel, foot: FootGeometry | None = None
 
 
 def heel_strike(ds: DoubleSupportModel, z: ArrayLike, dz: ArrayLike, *, mode: str = 'impact',
-                double_support: bool = True, lock_knee: bool = False) -> HeelStrike:
+                double_support: bool = True, lock_knee: bool = False,
+                landing_velocity: ArrayLike | None = None) -> HeelStrike:
     """Transition at the swing foot's heel strike into the next step (new stance = old swing).
 
     Args:
@@ -630,6 +671,13 @@ def heel_strike(ds: DoubleSupportModel, z: ArrayLike, dz: ArrayLike, *, mode: st
             improved mode); ``False`` = the seed's single support follows.
         lock_knee: ``'impact'`` only: the landing knee is braced through the impact
             (``contact_impact``).
+        landing_velocity: the new stance ankle's velocity after the transition (m/s, world;
+            the heel rocker's ``b'`` at the strike: the foot lands rolling on its heel, the
+            heel point at rest); ``None`` = at rest (the map without it exactly). The
+            trailing toe stays at rest in the world, so in the new stance ankle's frame
+            ``G dz = -n . landing_velocity``. ``'impact'``: ``contact_impact``'s target;
+            ``'relabel'``: the rates are projected onto that constraint. ``energy_loss_j``
+            is then the world kinetic energy lost (the free-hip form).
 
     Returns:
         The new step's state in its own labels (the landing leg is index 1) and the impulses.
@@ -646,29 +694,54 @@ def heel_strike(ds: DoubleSupportModel, z: ArrayLike, dz: ArrayLike, *, mode: st
     z_new = relabel(z_old)
     T_before, _ = m.energy(z_old, dz_old)
     toe = ds.toe_point(z_new) if double_support else None
+    v_land = None if landing_velocity is None else _vec(landing_velocity, 2,
+                                                         'landing_velocity')
     if mode == 'relabel':
         dz_new = relabel(dz_old)
         impulse = np.zeros(3)
         if toe is not None:
-            projected = ds.project_velocity(z_new, dz_new, toe)
+            if v_land is None:
+                projected = ds.project_velocity(z_new, dz_new, toe)
+            else:
+                projected = ds.project_velocity_moving(z_new, dz_new, toe, -v_land)
             change = float(np.max(np.abs(projected - dz_new)))
             dz_new = projected
         else:
             change = 0.0
-        T_after, _ = m.energy(z_new, dz_new)
+        if v_land is None:
+            T_after, _ = m.energy(z_new, dz_new)
+        else:
+            T_after = world_kinetic_energy(m, z_new, dz_new, v_land)
         return HeelStrike(z_new, dz_new, toe, impulse, T_before - T_after, change)
 
     out = contact_impact(ds, z_new, np.concatenate([m.hip_velocity(z_old, dz_old),
                                                     relabel(dz_old)]),
-                         double_support=double_support, lock_knee=lock_knee)
-    T_after, _ = m.energy(z_new, out.dz)
+                         double_support=double_support, lock_knee=lock_knee,
+                         landing_velocity=v_land)
+    if v_land is None:
+        T_after, _ = m.energy(z_new, out.dz)
+    else:
+        T_after = world_kinetic_energy(m, z_new, out.dz, v_land)
     return HeelStrike(z_new, out.dz, out.toe, out.impulse, T_before - T_after,
                       float(np.max(np.abs(out.dz - relabel(dz_old)))))
 
 
+def world_kinetic_energy(m: BipedModel, z: ArrayLike, dz: ArrayLike,
+                         ankle_velocity: ArrayLike) -> float:
+    """Kinetic energy (J) with the stance ankle moving at ``ankle_velocity`` (m/s, world).
+
+    The free-hip form: hip velocity ``ankle_velocity + hip_velocity(z, dz)``, rates ``dz``.
+    """
+    zz, dd = _vec(z, _NZ, 'z'), _vec(dz, _NZ, 'dz')
+    dq = np.concatenate([_vec(ankle_velocity, 2, 'ankle_velocity') + m.hip_velocity(zz, dd),
+                         dd])
+    return 0.5 * float(dq @ m.free_mass_matrix(m.free_coordinates(zz)) @ dq)
+
+
 def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
                    double_support: bool = True, lock_knee: bool = False,
-                   lock_thigh: bool = False) -> HeelStrike:
+                   lock_thigh: bool = False,
+                   landing_velocity: ArrayLike | None = None) -> HeelStrike:
     """Rigid, perfectly inelastic impact of the stance foot landing (free-hip form).
 
     Args:
@@ -685,10 +758,19 @@ def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
             leg acts as a rigid strut and redirects the hip instead of buckling.
         lock_thigh: the landing thigh keeps its absolute rate through the impact (an
             impulsive hip torque); the knee takes the impact. Not with ``lock_knee``.
+        landing_velocity: the landing ankle's post-impact velocity (m/s, world), the target
+            of its contact rows; ``None`` = at rest (zeros: the rigid inelastic map exactly).
+            With the heel rocker it is ``b'`` of the new step at the strike (the foot rolls
+            on, its heel point at rest); the trailing toe stays at rest in the world (its
+            row's target 0), i.e. ``G dz = -n . landing_velocity`` in the landing ankle's
+            frame. The kinetic energy changes by ``(|c|_W^2 - |G dq^-|_W^2) / 2`` (``c`` the
+            rows' targets, ``W = (G M^-1 G^T)^-1``): it cannot rise while the target is
+            slower than the landing ankle's pre-impact velocity in that metric.
 
     Returns:
-        ``HeelStrike`` with ``z``, the post-impact rates ``dz`` (landing ankle at rest, the
-        pinned model's rates), the toe point and the impulses ``[landing ankle x, y,
+        ``HeelStrike`` with ``z``, the post-impact rates ``dz`` (the angle rates: the
+        pinned model's rates with the landing ankle at rest, the moving frame's with a
+        ``landing_velocity``), the toe point and the impulses ``[landing ankle x, y,
         trailing toe along the foot]`` (N·s); ``energy_loss_j`` is the kinetic energy lost
         in the free-hip form.
     """
@@ -704,6 +786,8 @@ def contact_impact(ds: DoubleSupportModel, z: ArrayLike, dq_minus: ArrayLike, *,
         d = m.swing_ankle(zz) - toe                    # toe -> trailing ankle
         rows.append((d / np.linalg.norm(d) @ Ja[2:4])[None, :])
     rhs = [0.0] * sum(r.shape[0] for r in rows)
+    if landing_velocity is not None:
+        rhs[0:2] = _vec(landing_velocity, 2, 'landing_velocity').tolist()
     if lock_knee and lock_thigh:
         raise ValueError('lock_knee and lock_thigh are exclusive')
     if lock_knee or lock_thigh:

@@ -65,6 +65,7 @@ from gait_contract.schedule import quantise_plans, step_ticks
 from gait_mocap.steps import captured_boundary_plans
 from gait_model.double_support import (
     HEEL_ROCKER_KEY,
+    HEEL_ROCKER_PROFILE_KEY,
     LANDINGS,
     TOE_OFF_LEAD_S,
     TOE_TIP_REACH_FRACTION,
@@ -73,6 +74,7 @@ from gait_model.double_support import (
     HeelRocker,
     build_double_support,
     check_heel_rocker_pitch,
+    check_heel_rocker_profile,
     heel_rocker,
     landing_plans,
 )
@@ -194,6 +196,11 @@ class DoubleSupportSettings:
     support it rolls on its heel to flat at the end of the toe contact
     (``gait_model.double_support.HeelRocker``); 0 (the default) = off, the stance ankle
     pinned at the heel strike. The plant node reads the same key."""
+    heel_rocker_profile: str = field(default='smoothstep',
+                                     metadata=_key(HEEL_ROCKER_PROFILE_KEY))
+    """The roll's pitch profile (``gait_model.double_support.HEEL_ROCKER_PROFILES``):
+    ``'smoothstep'`` (default, no rate at the strike) or ``'quadratic'`` (the foot lands
+    rolling). The plant node reads the same key."""
     tracking_weight: float = field(
         default=3e3, metadata=_key('mpc.double_support.tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
@@ -255,6 +262,7 @@ class DoubleSupportSettings:
     def __post_init__(self) -> None:
         key = {f.name: f.metadata['key'] for f in dataclasses.fields(self)}
         check_heel_rocker_pitch(self.heel_rocker_pitch_deg)
+        check_heel_rocker_profile(self.heel_rocker_profile)
         if not (math.isfinite(self.rti_step_tol) and self.rti_step_tol >= 0):
             raise ConfigError(key['rti_step_tol'], self.rti_step_tol, 'a finite number >= 0')
         if self.target not in TARGETS:
@@ -298,7 +306,8 @@ class DoubleSupportSettings:
 
     def rocker(self, height_m: float, foot: FootGeometry | None = None) -> HeelRocker:
         """The stance foot's heel rocker of a subject of ``height_m`` (m)."""
-        return heel_rocker(self.heel_rocker_pitch_deg, height_m, foot or self.foot(height_m))
+        return heel_rocker(self.heel_rocker_pitch_deg, height_m, foot or self.foot(height_m),
+                           self.heel_rocker_profile)
 
     def foot(self, height_m: float) -> FootGeometry:
         """The foot of a subject of ``height_m`` (m) with these overrides."""
@@ -878,9 +887,40 @@ class DoubleSupportMpc(Presolving):
         self.deadline_misses = 0
         self.reset()
 
+    def prepare(self, plan: StepPlan, x_start: NDArray[np.float64]) -> SolveResult:
+        """``Presolving.prepare`` with the start rates consistent with a rolling foot.
+
+        With a roll that starts with a rate (``HeelRocker.profile='quadratic'``) the stance
+        ankle moves at ``b'`` at the strike and the toe (at rest in the world) moves in its
+        frame at ``p' = -b'``: the nominal start rates (from the pinned landing map) are
+        projected onto ``G dz = n . p'`` in the kinetic-energy metric, as the plant's heel
+        strike does (``start_projection`` records the change). Otherwise unchanged.
+        """
+        x = np.asarray(x_start, dtype=float).reshape(-1)
+        v0 = self.start_ankle_velocity(plan)
+        if v0 is not None:
+            z = x[:_NZ]
+            dz = self.ds.project_velocity_moving(z, x[_NZ:], self.ds.toe_point(z), -v0)
+            self.start_projection[int(plan.index)] = float(np.max(np.abs(dz - x[_NZ:])))
+            x = np.concatenate([z, dz])
+        return super().prepare(plan, x)
+
+    def start_ankle_velocity(self, plan: StepPlan) -> NDArray[np.float64] | None:
+        """The stance ankle's ``b'`` (2,) at ``plan``'s start, ``None`` when at rest."""
+        if not self.rocker.active:
+            return None
+        lead = self.ds_settings.toe_off_lead_s
+        t0 = float(plan.t_start_s)
+        t_flat = max(t0, float(plan.t_toe_off_s) - lead) if lead > 0 else float(
+            plan.t_toe_off_s)
+        db = self.rocker.offset(t0, t0, t_flat)[1][0]
+        return db if np.any(db != 0.0) else None
+
     def reset(self) -> None:
         """Forget warm start, presolves, previous torque and step (a new walk)."""
         self._nominal = {}
+        self.start_projection: dict[int, float] = {}
+        """Per step: the largest change (rad/s) of ``prepare``'s start-rate projection."""
         self._fallback_streak = 0
         self._heel_low = None
         self._restarted: set[int] = set()

@@ -266,6 +266,17 @@ class DoubleSupportPlant(Plant):
             self.toe = self.toe_flat - b
             self.stance_ankle = self.ankle_flat + b
 
+    def _landing_velocity(self) -> NDArray[np.float64] | None:
+        """The stance ankle's ``b'`` at ``t_s`` (2,) if the foot rolls then, else ``None``.
+
+        Non-zero at a step's start with ``HeelRocker.profile='quadratic'`` only (the
+        smoothstep roll starts at rest: ``None``, the pinned maps exactly).
+        """
+        if not self.rocker.active:
+            return None
+        db = self.roll_offset(self.t_s)[1][0]
+        return db if np.any(db != 0.0) else None
+
     def _start_roll(self, plan: StepPlan | None) -> NDArray[np.float64]:
         """The roll of a step that starts now: its window, ``b(t_s)`` (2,).
 
@@ -312,7 +323,11 @@ class DoubleSupportPlant(Plant):
         self.toe_flat = self.toe + b0
         self.ankle_flat = self.stance_ankle - np.array([b0[0], 0.0])
         self.stance_ankle = self.ankle_flat + b0
-        projected = self.ds.project_velocity(z, dz, self.toe)   # (b' = 0 at the start)
+        v0 = self._landing_velocity()   # b' at the start (None: at rest)
+        if v0 is None:
+            projected = self.ds.project_velocity(z, dz, self.toe)
+        else:   # G dz = n . p', p' = -b'
+            projected = self.ds.project_velocity_moving(z, dz, self.toe, -v0)
         self.log.start_rate_change = float(np.max(np.abs(projected - dz)))
         self.x = np.concatenate([z, projected])
         self._begin_double_support(plan)
@@ -367,8 +382,12 @@ class DoubleSupportPlant(Plant):
         swing = self.stance_ankle + np.asarray(self.model.f_swing_ankle(z)).reshape(2)
         self.landing_heights_m.append(float(swing[1]))
         double = plan is None or self._toe_off(plan) > self.t_s + _EPS_S
+        # the heel rocker's roll of the new step (its window), and the landing ankle's
+        # velocity b' at the strike (a quadratic roll: the foot lands rolling)
+        b0 = self._start_roll(plan if double else None)
+        v_land = self._landing_velocity() if double else None
         hs = heel_strike(self.ds, z, dz, mode=self.settings.impact, double_support=double,
-                         lock_knee=self.brace_knee)
+                         lock_knee=self.brace_knee, landing_velocity=v_land)
         self.log.heel_strikes.append(hs)
         self.impulses.append(hs.impulse.copy())
         self.x = np.concatenate([hs.z, hs.dz])
@@ -378,7 +397,6 @@ class DoubleSupportPlant(Plant):
         self._below = False
         self.toe = hs.toe if hs.toe is not None else self.ds.toe_point(hs.z)
         # the heel rocker: the new stance ankle lands pitched, at b(t_s) from its flat place
-        b0 = self._start_roll(plan if double else None)
         self.ankle_flat = np.array([swing[0] - b0[0], 0.0])
         self.stance_ankle = self.ankle_flat + b0
         self.toe_flat = self.toe + b0

@@ -263,7 +263,7 @@ def _phase_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
     if phases == DOUBLE_SUPPORT:
         for key in SHARED_DOUBLE_SUPPORT_KEYS:
             seen = {node: p[key] for node, p in effective.items() if key in p}
-            if len({float(v) for v in seen.values()}) > 1:
+            if len({v if isinstance(v, str) else float(v) for v in seen.values()}) > 1:
                 listed = ', '.join(f'{node}: {v!r}' for node, v in sorted(seen.items()))
                 raise GaitInputError(f'the nodes disagree on {key} ({listed}); set it once, '
                                      'e.g. in a "/**" section')
@@ -283,7 +283,8 @@ def _timing_mode(effective: Mapping[str, Mapping[str, Any]]) -> str:
 
 SHARED_DOUBLE_SUPPORT_KEYS: tuple[str, ...] = (
     'model.foot_length_m', 'model.toe_reach_fraction', 'model.ankle_height_m',
-    'model.heel_rocker_pitch_deg', 'mpc.double_support.toe_off_lead_s')
+    'model.heel_rocker_pitch_deg', 'model.heel_rocker_profile',
+    'mpc.double_support.toe_off_lead_s')
 """Parameters several nodes read in double-support mode (the trailing foot, the end of its
 toe contact): the playback's landing plans, the MPC's model, the plant and the reference must
 agree."""
