@@ -59,7 +59,15 @@ from gait_mocap.playback import (
 )
 from gait_mocap.steps import captured_boundary_plans
 from gait_model.config import ModelConfig
-from gait_model.double_support import FOOT_PARAMETERS, foot_geometry
+from gait_model.double_support import (
+    FOOT_PARAMETERS,
+    HEEL_ROCKER_KEY,
+    HEEL_ROCKER_PROFILE_KEY,
+    TOE_OFF_LEAD_KEY,
+    TOE_OFF_LEAD_S,
+    foot_geometry,
+    heel_rocker,
+)
 
 __all__ = ['LANDING_MODES', 'PlaybackNode']
 
@@ -95,6 +103,7 @@ class PlaybackNode:
         'double_support.landing': LANDING_MODES[0],
         **ModelConfig.PARAMETERS,
         **FOOT_PARAMETERS,
+        TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S,
     }
 
     def __init__(self, ctx: NodeContext) -> None:
@@ -118,9 +127,14 @@ class PlaybackNode:
         self.playback = Playback(self.kinematics, self.schedule, float(ctx.parameter('rate_hz')))
         self.plans: tuple[StepPlan, ...] = self.schedule.plans
         if self.phases == DOUBLE_SUPPORT:
+            foot = foot_geometry(ctx.parameter, params.height_m)
+            # the heel rocker: with a roll that starts with a rate the captured heel strikes
+            # land rolling (the landing ankle's b'), as the plant's heel strike does
+            rocker = heel_rocker(ctx.parameter(HEEL_ROCKER_KEY), params.height_m, foot,
+                                 ctx.parameter(HEEL_ROCKER_PROFILE_KEY))
             self.plans = double_support_plans(
-                self.schedule, config.build(), foot_geometry(ctx.parameter, params.height_m),
-                landing)
+                self.schedule, config.build(), foot, landing, rocker,
+                float(ctx.parameter(TOE_OFF_LEAD_KEY)))
         if len(self.plans) > STEP_PLAN.qos.depth:
             raise GaitInputError(
                 f'steps={len(self.plans)}: at most {STEP_PLAN.qos.depth} steps per run (the '

@@ -823,7 +823,8 @@ finite-difference rates projected onto the contacts in the kinetic-energy metric
 
 def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
                   fd_stance_rates: NDArray[np.float64], ds: DoubleSupportModel,
-                  mode: str = 'braced') -> tuple[StepPlan, ...]:
+                  mode: str = 'braced', rocker: HeelRocker | None = None,
+                  toe_off_lead_s: float = TOE_OFF_LEAD_S) -> tuple[StepPlan, ...]:
     """Plans whose boundary rates are the captured heel strikes after a rigid landing impact.
 
     At each captured heel strike (a step's start, and its end = the next step's start) the
@@ -841,23 +842,44 @@ def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
             (start, end) (rad/s) that the plans' pinned-foot rates replaced.
         ds: the double-support model.
         mode: one of ``LANDINGS`` (default ``'braced'``).
+        rocker: the stance foot's heel rocker; with a roll that starts with a rate
+            (``profile='quadratic'``) each heel strike lands rolling: the landing ankle's
+            target is ``b'`` of the step that starts there (its roll from the start to its
+            toe off less ``toe_off_lead_s``; ``contact_impact``'s ``landing_velocity``, the
+            projection's ``G dz = -n . b'`` with ``'fd'``). Default / smoothstep: at rest.
+        toe_off_lead_s: the toe-off lead of the double-support MPC and plant (s).
     """
     if mode not in LANDINGS:
         raise ValueError(f'landing mode {mode!r}: expected one of {LANDINGS}')
 
-    def consistent(z: NDArray, dz_fd: NDArray, v_hip: NDArray) -> NDArray[np.float64]:
+    def rolling(plan: StepPlan) -> NDArray[np.float64] | None:
+        if rocker is None or not rocker.active:
+            return None
+        t0 = float(plan.t_start_s)
+        t_flat = float(plan.t_toe_off_s)
+        if toe_off_lead_s > 0:
+            t_flat = max(t0, t_flat - toe_off_lead_s)
+        db = rocker.offset(t0, t0, t_flat)[1][0]
+        return db if np.any(db != 0.0) else None
+
+    def consistent(z: NDArray, dz_fd: NDArray, v_hip: NDArray,
+                   v_land: NDArray | None) -> NDArray[np.float64]:
         if mode == 'fd':
+            if v_land is not None:
+                return ds.project_velocity_moving(z, dz_fd, ds.toe_point(z), -v_land)
             return ds.project_velocity(z, dz_fd, ds.toe_point(z))
         return contact_impact(ds, z, np.concatenate([v_hip, dz_fd]),
-                              lock_knee=mode == 'braced', lock_thigh=mode == 'thigh').dz
+                              lock_knee=mode == 'braced', lock_thigh=mode == 'thigh',
+                              landing_velocity=v_land).dz
 
     out = []
     for k, plan in enumerate(plans):
         fd0 = np.array(plan.dz0, dtype=float)
         fd0[[1, 3]] = fd_stance_rates[k, 0]
-        dz0 = consistent(np.asarray(plan.z0), fd0, hip_velocity[k, 0])
+        dz0 = consistent(np.asarray(plan.z0), fd0, hip_velocity[k, 0], rolling(plan))
         fdT = np.array(plan.dzT, dtype=float)
         fdT[[1, 3]] = fd_stance_rates[k, 1]
-        after = consistent(relabel(np.asarray(plan.zT)), relabel(fdT), hip_velocity[k, 1])
+        nxt = rolling(plans[k + 1]) if k + 1 < len(plans) else None
+        after = consistent(relabel(np.asarray(plan.zT)), relabel(fdT), hip_velocity[k, 1], nxt)
         out.append(dataclasses.replace(plan, dz0=dz0, dzT=relabel(after)))
     return tuple(out)
