@@ -256,3 +256,36 @@ def test_a_roll_faster_than_the_landing_adds_energy(captured) -> None:
     out = contact_impact(dsm, z, np.concatenate([v_hip, fd]), lock_knee=True,
                          landing_velocity=v)
     assert out.energy_loss_j < 0.0
+
+
+def test_landing_plans_land_rolling_with_a_quadratic_rocker() -> None:
+    from gait_mocap.playback import load_schedule
+    from gait_model.config import ModelConfig
+    from gait_model.double_support import landing_plans
+
+    config = ModelConfig()
+    params = config.parameters()
+    dsm = build_double_support(config.build())
+    _, _, sch = load_schedule(None, steps=4, thigh_length_m=params.La, shin_length_m=params.Lb)
+    args = (sch.plans, sch.hip_velocity, sch.fd_stance_rates, dsm)
+    base = landing_plans(*args)
+    smooth = landing_plans(*args, rocker=heel_rocker(10.0, params.height_m, dsm.foot))
+    for a, b in zip(base, smooth, strict=True):        # smoothstep lands at rest: unchanged
+        assert np.array_equal(a.dz0, b.dz0) and np.array_equal(a.dzT, b.dzT)
+    r = heel_rocker(10.0, params.height_m, dsm.foot, profile='quadratic')
+    for mode in ('braced', 'fd'):
+        plans = landing_plans(*args, mode=mode, rocker=r, toe_off_lead_s=0.06)
+        for k, plan in enumerate(plans):
+            t0 = plan.t_start_s
+            v = r.offset(t0, t0, max(t0, plan.t_toe_off_s - 0.06))[1][0]
+            z0 = np.asarray(plan.z0)
+            assert abs(float(dsm.f_constraint_rate_moving(
+                z0, plan.dz0, dsm.toe_point(z0), -v))) < 1e-10
+            assert np.max(np.abs(plan.dz0 - base[k].dz0)) > 1e-3 or mode == 'fd'
+            if k + 1 < len(plans):   # the end = the next step's rolling start
+                nxt = plans[k + 1]
+                t1 = nxt.t_start_s
+                v1 = r.offset(t1, t1, max(t1, nxt.t_toe_off_s - 0.06))[1][0]
+                zT = relabel(np.asarray(plan.zT))
+                assert abs(float(dsm.f_constraint_rate_moving(
+                    zT, relabel(plan.dzT), dsm.toe_point(zT), -v1))) < 1e-10

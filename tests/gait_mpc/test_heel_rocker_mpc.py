@@ -202,3 +202,21 @@ def test_prepare_projects_the_nominal_start_onto_the_rolling_frame(step) -> None
     assert abs(float(ds.f_constraint_rate_moving(z0, dz0, toe, -v0))) < 1e-9
     # the projection is the plant's (kinetic-energy metric)
     assert np.allclose(dz0, ds.project_velocity_moving(x0[:5], x0[5:], toe, -v0), atol=1e-9)
+
+
+def test_the_playback_lands_its_plans_rolling_with_the_quadratic_profile() -> None:
+    from gait_mocap.playback_node import PlaybackNode
+    from gait_model.double_support import TOE_OFF_LEAD_KEY
+    from tests.fake_context import Bus, FakeContext
+
+    ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0}
+    pinned = PlaybackNode(FakeContext(PlaybackNode, Bus(), {'phases': 'double-support'}))
+    smooth = PlaybackNode(FakeContext(PlaybackNode, Bus(), ds))
+    quad = PlaybackNode(FakeContext(PlaybackNode, Bus(),
+                                    {**ds, HEEL_ROCKER_PROFILE_KEY: 'quadratic'}))
+    assert PlaybackNode.PARAMETERS[TOE_OFF_LEAD_KEY] == 0.06
+    for a, b, c in zip(pinned.plans, smooth.plans, quad.plans, strict=True):
+        assert np.array_equal(a.dz0, b.dz0)                     # smoothstep: at rest
+        assert np.max(np.abs(a.dz0 - c.dz0)) > 1e-3             # quadratic: rolling
+    with pytest.raises(ConfigError, match='heel_rocker_profile'):
+        PlaybackNode(FakeContext(PlaybackNode, Bus(), {**ds, HEEL_ROCKER_PROFILE_KEY: 'x'}))
