@@ -29,6 +29,9 @@ mocap_playback:
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 0.0   # stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off
       heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
+    mpc:
+      double_support:
+        toe_off_lead_s: 0.06   # the toe-off lead (s): the quadratic roll's window of the landing plans
 reference:
   ros__parameters:
     subject:
