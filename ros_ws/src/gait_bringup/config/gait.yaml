@@ -27,7 +27,11 @@ mocap_playback:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (every value > 0 measured worse: docs/speeds.md)
+      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (docs/speeds.md, session 8)
+      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
+    mpc:
+      double_support:
+        toe_off_lead_s: 0.06   # the toe-off lead (s): the quadratic roll's window of the landing plans
 reference:
   ros__parameters:
     subject:
@@ -58,7 +62,8 @@ mpc:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (every value > 0 measured worse: docs/speeds.md)
+      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (docs/speeds.md, session 8)
+      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -137,7 +142,8 @@ plant:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (every value > 0 measured worse: docs/speeds.md)
+      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (docs/speeds.md, session 8)
+      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0
