@@ -10,7 +10,9 @@ the plan's boundary states during double support (until the plan's toe off, brou
 ``mpc.double_support.toe_off_lead_s`` as in the plant and the MPC), then the ballistic step
 from there to ``zT``. Nothing is published before the first plan starts or after the last step
 ends. Once it holds every plan the playback announced on ``/gait/ready``, it says it is ready
-there too. A resonant or malformed plan is logged once (``warn``) and skipped; the node never
+there too, having evaluated each step at all of its control ticks at once (a timer that fires
+between ticks, e.g. from jitter, is evaluated directly). A resonant or malformed plan is
+logged once (``warn``) and skipped; the node never
 raises on bad input.
 """
 
