@@ -12,8 +12,7 @@ from there to ``zT``. Nothing is published before the first plan starts or after
 ends. Once it holds every plan the playback announced on ``/gait/ready``, it says it is ready
 there too, having evaluated each step at all of its control ticks at once (a timer that fires
 between ticks, e.g. from jitter, is evaluated directly). A resonant or malformed plan is
-logged once (``warn``) and skipped; the node never
-raises on bad input.
+logged once (``warn``) and skipped; the node never raises on bad input.
 """
 
 from __future__ import annotations
