@@ -199,12 +199,7 @@ class DoubleSupportPlant(Plant):
         """
         ds = self.ds
         c_before = ds.f_constraint(x_rk4[:_NZ], p)
-        z = x_rk4[:_NZ]
-        for _ in range(PROJECTION_ITERATIONS):
-            G = ds.f_constraint_jacobian(z, p).T
-            z = z - G * ds.f_constraint(z, p) / ca.dot(G, G)
-        G = ds.f_constraint_jacobian(z, p).T
-        B_inv_G = ca.solve(self.model.f_mass_matrix(z), G)
+        z, G, B_inv_G = self._projected(x_rk4[:_NZ], p)
         dz0 = x_rk4[_NZ:]
         dz = dz0 - B_inv_G * ca.dot(G, dz0) / ca.dot(G, B_inv_G)
         sol = ds.f_forward(z, dz, w, p, 0.0)
@@ -214,6 +209,18 @@ class DoubleSupportPlant(Plant):
         y = ca.vertcat(c_before, ds.f_constraint(z, p), F, R1,
                        self.model.f_swing_ankle(z)[1])
         return ca.Function('gait_plant_ds_step', [x, w, p, h], [ca.vertcat(z, dz), y])
+
+    def _projected(self, z: ca.SX, p: ca.SX) -> tuple[ca.SX, ca.SX, ca.SX]:
+        """``(z, G, B^-1 G)``: ``z`` projected onto ``|a2 - p| = lf``, the gradient there.
+
+        ``PROJECTION_ITERATIONS`` Gauss-Newton steps; ``B^-1 G`` is for the rates' projection.
+        """
+        ds = self.ds
+        for _ in range(PROJECTION_ITERATIONS):
+            G = ds.f_constraint_jacobian(z, p).T
+            z = z - G * ds.f_constraint(z, p) / ca.dot(G, G)
+        G = ds.f_constraint_jacobian(z, p).T
+        return z, G, ca.solve(self.model.f_mass_matrix(z), G)
 
     def _step_kernel_moving(self, x: ca.SX, w: ca.SX, P: ca.SX, h: ca.SX,
                             x_rk4: ca.SX) -> ca.Function:
@@ -225,12 +232,7 @@ class DoubleSupportPlant(Plant):
         ds = self.ds
         p, dp, ddp = P[12:14], P[14:16], P[16:18]
         c_before = ds.f_constraint(x_rk4[:_NZ], p)
-        z = x_rk4[:_NZ]
-        for _ in range(PROJECTION_ITERATIONS):
-            G = ds.f_constraint_jacobian(z, p).T
-            z = z - G * ds.f_constraint(z, p) / ca.dot(G, G)
-        G = ds.f_constraint_jacobian(z, p).T
-        B_inv_G = ca.solve(self.model.f_mass_matrix(z), G)
+        z, G, B_inv_G = self._projected(x_rk4[:_NZ], p)
         dz0 = x_rk4[_NZ:]
         d = self.model.f_swing_ankle(z) - p
         target = ca.dot(d, dp) / ca.sqrt(ca.dot(d, d))
