@@ -61,12 +61,10 @@ from gait_mocap.steps import captured_boundary_plans
 from gait_model.config import ModelConfig
 from gait_model.double_support import (
     FOOT_PARAMETERS,
-    HEEL_ROCKER_KEY,
-    HEEL_ROCKER_PROFILE_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
     foot_geometry,
-    heel_rocker,
+    heel_rocker_from,
 )
 
 __all__ = ['LANDING_MODES', 'PlaybackNode']
@@ -130,8 +128,7 @@ class PlaybackNode:
             foot = foot_geometry(ctx.parameter, params.height_m)
             # the heel rocker: with a roll that starts with a rate the captured heel strikes
             # land rolling (the landing ankle's b'), as the plant's heel strike does
-            rocker = heel_rocker(ctx.parameter(HEEL_ROCKER_KEY), params.height_m, foot,
-                                 ctx.parameter(HEEL_ROCKER_PROFILE_KEY))
+            rocker = heel_rocker_from(ctx.parameter, params.height_m, foot)
             self.plans = double_support_plans(
                 self.schedule, config.build(), foot, landing, rocker,
                 float(ctx.parameter(TOE_OFF_LEAD_KEY)))

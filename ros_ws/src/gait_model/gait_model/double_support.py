@@ -80,6 +80,7 @@ __all__ = [
     'contact_impact',
     'foot_geometry',
     'heel_rocker',
+    'heel_rocker_from',
     'heel_strike',
     'landing_plans',
 ]
@@ -328,6 +329,19 @@ def heel_rocker(pitch_deg: float, height_m: float, foot: FootGeometry | None = N
     ha = foot.ankle_height_m if foot is not None else _ANKLE_HEIGHT_FRACTION * h
     return HeelRocker(math.radians(deg), HEEL_BACK_FRACTION * _FOOT_LENGTH_FRACTION * h, ha,
                       prof)
+
+
+def heel_rocker_from(get: Callable[[str], Any], height_m: float,
+                     foot: FootGeometry | None = None) -> HeelRocker:
+    """The stance foot's heel rocker from the ``FOOT_PARAMETERS`` read with ``get(name)``.
+
+    ``heel_rocker`` of ``HEEL_ROCKER_KEY`` and ``HEEL_ROCKER_PROFILE_KEY`` (the rule the
+    playback and plant nodes share, as ``foot_geometry`` for the foot).
+
+    Raises:
+        ConfigError: a pitch or profile ``heel_rocker`` refuses.
+    """
+    return heel_rocker(get(HEEL_ROCKER_KEY), height_m, foot, get(HEEL_ROCKER_PROFILE_KEY))
 
 
 @dataclass(frozen=True)

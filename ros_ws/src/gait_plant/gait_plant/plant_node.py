@@ -95,12 +95,10 @@ from gait_contract.topics import (
 from gait_model.config import ModelConfig
 from gait_model.double_support import (
     FOOT_PARAMETERS,
-    HEEL_ROCKER_KEY,
-    HEEL_ROCKER_PROFILE_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
     foot_geometry,
-    heel_rocker,
+    heel_rocker_from,
 )
 from gait_plant.double_support import DoubleSupportPlant
 from gait_plant.fall import FallLimits, fall_reason
@@ -204,8 +202,7 @@ class PlantNode:
             lead = float(ctx.parameter(TOE_OFF_LEAD_KEY))
             if not (math.isfinite(lead) and lead >= 0.0):
                 raise ConfigError(TOE_OFF_LEAD_KEY, lead, 'a finite number >= 0')
-            rocker = heel_rocker(ctx.parameter(HEEL_ROCKER_KEY), model.params.height_m, foot,
-                                 ctx.parameter(HEEL_ROCKER_PROFILE_KEY))
+            rocker = heel_rocker_from(ctx.parameter, model.params.height_m, foot)
             self.plant = DoubleSupportPlant(model, self.settings, foot=foot,
                                             toe_off_lead_s=lead, rocker=rocker)
             self._pub_diag = ctx.create_publisher(DIAGNOSTICS)
