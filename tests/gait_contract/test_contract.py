@@ -92,3 +92,22 @@ def test_warn_once_counts_every_input_and_logs_each_kind_once() -> None:
     warn('stale', 'skipped, not malformed', count=False)
     assert warn.count == 3
     assert ctx.logs == [('warn', 'first'), ('warn', 'third'), ('warn', 'skipped, not malformed')]
+
+
+def test_status_throttle_sends_changes_at_once_and_repeats_once_a_period():
+    from gait_contract.errors import ConfigError
+    from gait_contract.node_api import StatusThrottle, status_throttle
+
+    throttle = StatusThrottle(1.0)
+    sent = [t for t, level, msg in [(0.0, 0, 'ok'), (0.01, 0, 'ok'), (0.5, 1, 'late'),
+                                    (0.6, 1, 'late'), (0.7, 0, 'ok'), (1.69, 0, 'ok'),
+                                    (1.7, 0, 'ok'), (1.71, 0, 'ok'), (0.2, 0, 'ok')]
+            if throttle.due(t, level, msg)]
+    # changes at once, a repeat after a period, and a clock that went back (a new run)
+    assert sent == [0.0, 0.5, 0.7, 1.7, 0.2]
+    every = StatusThrottle(0.0)
+    assert all(every.due(0.1 * k, 0, 'ok') for k in range(5))
+    assert status_throttle('2.5').period_s == 2.5
+    for bad in (-1.0, float('inf'), float('nan'), 'soon'):
+        with pytest.raises(ConfigError, match=r'diagnostics\.period_s'):
+            status_throttle(bad)

@@ -219,6 +219,7 @@ def _ds_plans():
 
 def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strikes():
     from gait_contract.joints import inputs_from_torques
+    from gait_contract.node_api import STATUS_PERIOD_KEY
     from gait_contract.records import DiagnosticRecord
     from gait_contract.topics import DIAGNOSTICS
     from gait_plant.double_support import DoubleSupportPlant, Phase
@@ -230,7 +231,7 @@ def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strike
     bus = Bus()
     # (these short plans leave toe off 20 ms after each start: the toe is released on time)
     ctx = FakeContext(PlantNode, bus, {'phases': 'double-support', TOE_OFF_LEAD_KEY: 0.0,
-                                       AWAIT_KEY: ''})
+                                       AWAIT_KEY: '', STATUS_PERIOD_KEY: 0.0})
     node = PlantNode(ctx)
     assert isinstance(node.plant, DoubleSupportPlant) and DIAGNOSTICS in ctx.publishers
     assert node.plant.toe_off_lead_s == 0.0
@@ -268,6 +269,32 @@ def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strike
     assert toe[0] == toe_log[first_interval, 1].min()
     assert float(values[0]['stance_ry_min_n']) == stance_log[first_interval, 1].min()
     assert values[-1]['tension_samples'] == str(ref.log.tension_samples)
+
+    # The default status period (1 s, longer than this walk): a status at every change of
+    # level or message (phase, toe tension) and at the end, each with the minima of every
+    # interval since the one before (the oracle: the statuses of every interval above).
+    bus2 = Bus()
+    node2 = PlantNode(FakeContext(PlantNode, bus2, {'phases': 'double-support',
+                                                    TOE_OFF_LEAD_KEY: 0.0, AWAIT_KEY: ''}))
+    for p in (first, second):
+        bus2.deliver(STEP_PLAN, p.to_record())
+    ctx2 = node2._ctx
+    ctx2.wall_timers[0][1]()
+    for k in range(11):
+        bus2.deliver(MPC_TORQUE_COMMAND, _command(tau, k))
+    assert node2.finished
+    sent = [dict(r.values) for r in bus2.on(DIAGNOSTICS.name) if isinstance(r, DiagnosticRecord)]
+    status = [(d.level, d.message) for d in diags]
+    ends = [k for k in range(10) if k in (0, 9) or status[k] != status[k - 1]]
+    assert len(ends) < len(diags) and [v['phase'] for v in sent] == [phases[k] for k in ends]
+    for j, k in enumerate(ends):
+        since = ends[j - 1] + 1 if j else 0
+        expected = toe[since:k + 1]
+        got = float(sent[j]['toe_fy_min_n'])
+        if np.isfinite(expected).any():
+            assert got == np.nanmin(expected)
+        else:
+            assert np.isnan(got)
 
 
 def test_double_support_foot_is_the_mpcs():

@@ -226,13 +226,16 @@ def test_double_support_bag_shows_compressive_ground_and_no_penetration(ds_run) 
     statuses = [m.record for m in read_bag(ds_run.bag_dir, topics=['/diagnostics'])
                 if isinstance(m.record, DiagnosticRecord) and m.record.name == 'plant']
     run = load_run(ds_run.bag_dir)
-    assert len(statuses) == len(run.plant.times_s) - 1          # one per integrated interval
+    # (the default status period, 1 s, is longer than the walk: a status at each change of
+    # phase and one at the end, each over every interval since the status before)
     values = [dict(s.values) for s in statuses]
+    phases = [v['phase'] for v in values]
+    assert phases[:4] == [Phase.DOUBLE, Phase.SINGLE] * 2 and len(phases) <= 5
+    assert statuses[-1].stamp_s == pytest.approx(run.plant.times_s[-1])
     toe = np.array([float(v['toe_fy_min_n']) for v in values])
     stance = np.array([float(v['stance_ry_min_n']) for v in values])
     in_ds = np.isfinite(toe)
-    assert 10 < in_ds.sum() < len(toe) - 10                     # both phases in each step
-    assert {v['phase'] for v in values} == {Phase.DOUBLE, Phase.SINGLE}
+    assert in_ds.sum() >= 2                                     # the toe of both steps
     assert toe[in_ds].min() > 0.0 and stance[in_ds].min() > 0.0  # pushing, never pulling
     last = values[-1]
     assert (last['tension_samples'], last['heel_samples'], last['penetration_samples']) == (
@@ -249,7 +252,11 @@ def test_double_support_bag_shows_compressive_ground_and_no_penetration(ds_run) 
     model = config.build()
     ds = build_double_support(model, foot_geometry(FOOT_PARAMETERS.__getitem__,
                                                    config.parameters().height_m))
-    phase = [Phase.DOUBLE] + [v['phase'] for v in values]       # the state at t = 0 too
+    # the phase at each state: that of the last status sent at or before it (each change
+    # of phase has its status), double support at t = 0
+    stamps = np.array([st.stamp_s for st in statuses])
+    last_status = np.searchsorted(stamps, np.asarray(run.plant.times_s) + 1e-9, 'right') - 1
+    phase = [Phase.DOUBLE if i < 0 else values[i]['phase'] for i in last_status]
     floor = {}
     checked = {Phase.DOUBLE: 0, Phase.SINGLE: 0}
     for t, theta, ph in zip(run.plant.times_s, run.plant.angles, phase, strict=True):

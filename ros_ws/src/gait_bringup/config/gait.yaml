@@ -128,6 +128,8 @@ mpc:
     double_support:
       reference: fd
     timing: lockstep
+    diagnostics:
+      period_s: 1.0   # /diagnostics status: on a change, else once a period (s; 0 = every tick)
 plant:
   ros__parameters:
     subject:
@@ -161,6 +163,8 @@ plant:
     clock:
       deadline_s: 5.0
       await_nodes: mocap_playback,reference,mpc,recorder
+    diagnostics:
+      period_s: 1.0   # /diagnostics status: on a change, else once a period (s; 0 = every tick)
 recorder:
   ros__parameters:
     output_dir: bag

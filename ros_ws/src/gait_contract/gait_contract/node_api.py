@@ -12,9 +12,18 @@ from __future__ import annotations
 from collections.abc import Callable, Hashable, Mapping
 from typing import Any, ClassVar, Protocol
 
+from gait_contract.errors import ConfigError
 from gait_contract.topics import Topic
 
-__all__ = ['GaitNode', 'NodeContext', 'Publisher', 'WarnOnce']
+__all__ = ['DEFAULT_STATUS_PERIOD_S', 'STATUS_PERIOD_KEY', 'GaitNode', 'NodeContext', 'Publisher',
+           'StatusThrottle', 'WarnOnce',
+           'status_throttle']
+
+STATUS_PERIOD_KEY = 'diagnostics.period_s'
+"""Parameter: the longest time (s, node clock) between two ``/diagnostics`` statuses of a node
+whose status did not change; 0 = one per control step."""
+DEFAULT_STATUS_PERIOD_S = 1.0
+"""As ``diagnostic_updater``'s default period (its parameter ``diagnostic_updater.period``)."""
 
 
 class Publisher(Protocol):
@@ -109,3 +118,41 @@ class WarnOnce:
         if key not in self._seen:
             self._seen.add(key)
             self._ctx.log('warn', message)
+
+
+class StatusThrottle:
+    """When a node sends its ``/diagnostics`` status: at once when it changes, else once a period.
+
+    A status changes with its level or its message; one that does not is sent again after
+    ``period_s`` (s of the node's clock; 0: every time), as ``diagnostic_updater`` does for a
+    ROS 2 node (default period 1 s, a ``force_update`` on a change). The per-solve figures
+    have their own topics at the control rate (e.g. ``/mpc/diagnostics``).
+    """
+
+    def __init__(self, period_s: float) -> None:
+        period_s = float(period_s)
+        if not (period_s >= 0.0 and period_s < float('inf')):
+            raise ValueError(f'diagnostics period {period_s}: expected a finite number >= 0 (s)')
+        self.period_s = period_s
+        self._last: tuple[float, int, str] | None = None
+
+    def due(self, stamp_s: float, level: int, message: str) -> bool:
+        """Whether to send the status ``(level, message)`` of ``stamp_s`` (s); if so, noted."""
+        last = self._last
+        if (last is not None and last[1] == level and last[2] == message
+                and last[0] <= stamp_s < last[0] + self.period_s - 1e-9):
+            return False
+        self._last = (stamp_s, level, message)
+        return True
+
+
+def status_throttle(period_s: Any) -> StatusThrottle:
+    """A ``StatusThrottle`` from the ``STATUS_PERIOD_KEY`` parameter's value.
+
+    Raises:
+        ConfigError: not a finite number >= 0.
+    """
+    try:
+        return StatusThrottle(float(period_s))
+    except (TypeError, ValueError):
+        raise ConfigError(STATUS_PERIOD_KEY, period_s, 'a finite number >= 0 (s)') from None

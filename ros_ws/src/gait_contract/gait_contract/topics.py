@@ -97,7 +97,8 @@ MPC_DIAGNOSTICS = Topic(
     'One row per solve, layout gait_contract.layouts.MPC_DIAGNOSTICS.')
 DIAGNOSTICS = Topic(
     '/diagnostics', DIAGNOSTIC_ARRAY, RELIABLE, 'mpc',
-    'Standard ROS diagnostics of the MPC (solve time, iterations, status, cost, horizon).')
+    'Standard ROS diagnostics (the MPC; the plant in double support): a status on every '
+    'change, else once per diagnostics.period_s (gait_contract.node_api.StatusThrottle).')
 PLANT_SEGMENT_ANGLES = Topic(
     '/plant/segment_angles', JOINT_STATE, RELIABLE, 'plant',
     'Plant state: angles (rad), rates (rad/s), effort = applied generalised torques (N·m).')

@@ -44,6 +44,7 @@ from gait_mpc.ocp import (
     integrate_accelerations,
 )
 from gait_mpc.settings import MpcSettings
+from gait_plant.integrator import FastFunction
 
 __all__ = ['EndpointMpc', 'Presolving', 'ReferenceFn', 'SolveResult', 'clearance_profile',
            'hermite_accelerations']
@@ -214,7 +215,7 @@ class EndpointMpc(Presolving):
             raise InfeasibleSettingsError(
                 'mode=tracking needs the capture frames as reference (mocap_file)')
         self.reference = reference
-        self._f_sw = model.f_swing_ankle
+        self._f_sw = FastFunction(model.f_swing_ankle)   # (one call per control step)
         self._f_inv = model.f_inverse
         # Torques of a whole rollout in one call: inverse dynamics mapped over the knots,
         # then the actuated map (the initial guess is built every solve).
@@ -310,7 +311,7 @@ class EndpointMpc(Presolving):
             self._step = plan.index
             self._stance = Stance(plan.stance)
             self._x_start = x.copy()
-            self._y_start = float(self._f_sw(x[:N_COORDINATES])[1])
+            self._y_start = self._swing_height(x[:N_COORDINATES])
             self._step_constants = self._constants_of(plan)
         remaining = plan.t_end_s - t_s
         n = s.knots
@@ -332,7 +333,7 @@ class EndpointMpc(Presolving):
         else:
             ref = self._zero_ref
         p = self._params(x, plan, h, rate_scale, w_prev5, const['mask'], ref)
-        y_now = float(self._f_sw(x[:N_COORDINATES])[1])
+        y_now = self._swing_height(x[:N_COORDINATES])
         lbg, ubg = self._bounds(t_s, tau, x, plan, y_now)
         self.solves += 1
         sol: dict[str, Any] | None = None
@@ -435,6 +436,10 @@ class EndpointMpc(Presolving):
             solver_status=status_text, torques_plan=torques)
 
     # -- pieces ---------------------------------------------------------------------------
+    def _swing_height(self, z: NDArray[np.float64]) -> float:
+        """Height of the swing ankle above the stance ankle (m) at the coordinates ``z``."""
+        return float(self._f_sw.call(z)[0][0, 1])
+
     def _grid(self, remaining: float) -> NDArray[np.float64]:
         n = self.settings.knots
         h0 = min(self.settings.period_s, remaining)
@@ -522,8 +527,8 @@ class EndpointMpc(Presolving):
             zs.append(self._x_start[:N_COORDINATES])
         knee = [z[1] - z[3] for z in zs] + [z[2] - z[4] for z in zs]
         hip = [z[1] - z[0] for z in zs] + [z[2] - z[0] for z in zs]
-        y_plan0 = float(self._f_sw(plan.z0)[1])
-        y_planT = float(self._f_sw(plan.zT)[1])
+        y_plan0 = self._swing_height(plan.z0)
+        y_planT = self._swing_height(plan.zT)
         return {
             'reference': reference, 'mask': mask,
             'knee': (min(knee), max(knee)), 'hip': (min(hip), max(hip)),

@@ -71,7 +71,13 @@ from gait_contract.layouts import (
     TORQUE_COMMAND,
     SolveStatus,
 )
-from gait_contract.node_api import NodeContext, WarnOnce
+from gait_contract.node_api import (
+    DEFAULT_STATUS_PERIOD_S,
+    STATUS_PERIOD_KEY,
+    NodeContext,
+    WarnOnce,
+    status_throttle,
+)
 from gait_contract.records import DiagnosticRecord, MultiArrayRecord, StepPlan
 from gait_contract.schedule import (
     DOUBLE_SUPPORT,
@@ -187,7 +193,7 @@ class MpcNode:
         **ModelConfig.PARAMETERS, **MpcSettings.PARAMETERS,
         'phases': PHASES[0],
         'double_support.reference': DS_REFERENCES[0], **DoubleSupportSettings.PARAMETERS,
-        TIMING_KEY: TIMINGS[0],
+        TIMING_KEY: TIMINGS[0], STATUS_PERIOD_KEY: DEFAULT_STATUS_PERIOD_S,
     }
 
     def __init__(self, ctx: NodeContext) -> None:
@@ -222,6 +228,7 @@ class MpcNode:
                                 'coordinate (not predictive)')
             self.mpc = EndpointMpc(model, self.settings, reference=reference)
         self.rate_hz = self.settings.rate_hz
+        self._status = status_throttle(ctx.parameter(STATUS_PERIOD_KEY))
         self.delay = (DelayCompensation(model, self.rate_hz, self.mpc)
                       if self.timing == REALTIME else None)
         if self.delay is not None:
@@ -473,15 +480,16 @@ class MpcNode:
         diag = [t, 1e3 * result.solve_time_s, result.iterations, result.status, result.cost,
                 result.horizon, plan.index, m.solves, m.failures, m.deadline_misses]
         self._pub_diag.publish(MultiArrayRecord.flat(MPC_DIAGNOSTICS, diag))
-        values = tuple((name, repr(float(v))) for name, v in
-                       zip(MPC_DIAGNOSTICS.fields, diag, strict=True))
-        self._pub_ros_diag.publish(DiagnosticRecord(
-            stamp_s=t, name='mpc', level=_LEVEL.get(result.status, 2),
-            message=f'{_STATUS_TEXT.get(result.status, "unknown")} '
-                    f'({result.solver_status or "no solve"})',
-            hardware_id='gait_mpc', values=values + (('solver', self.settings.solver),
-                                                     ('phases', self.phases),
-                                                     ('timing', self.timing))))
+        level = _LEVEL.get(result.status, 2)
+        message = (f'{_STATUS_TEXT.get(result.status, "unknown")} '
+                   f'({result.solver_status or "no solve"})')
+        if self._status.due(t, level, message):
+            values = tuple((name, repr(float(v))) for name, v in
+                           zip(MPC_DIAGNOSTICS.fields, diag, strict=True))
+            self._pub_ros_diag.publish(DiagnosticRecord(
+                stamp_s=t, name='mpc', level=level, message=message, hardware_id='gait_mpc',
+                values=values + (('solver', self.settings.solver), ('phases', self.phases),
+                                 ('timing', self.timing))))
         return tau
 
     def close(self) -> None:

@@ -50,7 +50,13 @@ import numpy as np
 from gait_contract.errors import ConfigError
 from gait_contract.joints import SEGMENTS, inputs_from_torques
 from gait_contract.layouts import TORQUE_COMMAND
-from gait_contract.node_api import NodeContext, WarnOnce
+from gait_contract.node_api import (
+    DEFAULT_STATUS_PERIOD_S,
+    STATUS_PERIOD_KEY,
+    NodeContext,
+    WarnOnce,
+    status_throttle,
+)
 from gait_contract.records import (
     ClockRecord,
     DiagnosticRecord,
@@ -177,7 +183,8 @@ class PlantNode:
                                                **FallLimits.PARAMETERS,
                                                TIMING_KEY: TIMINGS[0],
                                                DEADLINE_KEY: DEFAULT_DEADLINE_S,
-                                               AWAIT_KEY: DEFAULT_AWAIT}
+                                               AWAIT_KEY: DEFAULT_AWAIT,
+                                               STATUS_PERIOD_KEY: DEFAULT_STATUS_PERIOD_S}
 
     def __init__(self, ctx: NodeContext) -> None:
         limit_blas_threads()   # the loop's small linear algebra: one thread (gait_contract.threads)
@@ -217,6 +224,9 @@ class PlantNode:
         self._steps_expected: int | None = None   # as the playback announces
         self._waiting_since = 0.0
         self._warn_once = WarnOnce(ctx)
+        self._status = status_throttle(ctx.parameter(STATUS_PERIOD_KEY))
+        self._status_log: object = None   # the log and its length at the last status sent
+        self._status_from = 0
         self.started = False
         self.finished = False
         self.published = 0
@@ -335,7 +345,6 @@ class PlantNode:
         else:
             tau = self._chosen   # fixed when the tick began (realtime)
         double = isinstance(self.plant, DoubleSupportPlant)
-        n_log = len(self.plant.log.times_s) if double else 0
         w = inputs_from_torques(tau, current.stance)
         if not double:  # (the double-support plant zeroes P2 itself after toe off)
             w[5] = 0.0  # no swing-ankle torque in single support
@@ -358,7 +367,7 @@ class PlantNode:
             self._begin_tick()
         self._publish(state, points)
         if isinstance(self.plant, DoubleSupportPlant):
-            self._publish_diagnostics(self.plant, n_log)
+            self._publish_diagnostics(self.plant)
         if self.fell is not None:
             self._publish_status('fell')
         elif self.finished:
@@ -399,25 +408,34 @@ class PlantNode:
             self.plant.stance.label == 'right', stamp))
         self.published += 1
 
-    def _publish_diagnostics(self, plant: DoubleSupportPlant, n_log: int) -> None:
-        """The double-support status of the interval whose log entries start at ``n_log``."""
+    def _publish_diagnostics(self, plant: DoubleSupportPlant) -> None:
+        """The double-support status: on a change, at the end, else once a status period.
+
+        The contact-force minima are those of every internal step since the last status
+        sent (nothing between two statuses is lost); the counts are the run's.
+        """
         if self._pub_diag is None:
             return
         log = plant.log
-        toe = np.array(log.toe_force[n_log:]).reshape(-1, 2)
-        stance = np.array(log.stance_force[n_log:]).reshape(-1, 2)
         counts = (log.tension_samples, log.heel_samples, plant.penetration.samples)
+        bad = any(counts)
+        level = 1 if bad else 0
+        message = (f'{plant.phase.replace("_", " ")}'
+                   + (' (toe tension or ground penetration)' if bad else ''))
+        final = self.finished or self.fell is not None
+        if not (self._status.due(plant.t_s, level, message) or final):
+            return
+        since = self._status_from if self._status_log is log else 0
+        self._status_log, self._status_from = log, len(log.times_s)
+        toe = np.array(log.toe_force[since:]).reshape(-1, 2)
+        stance = np.array(log.stance_force[since:]).reshape(-1, 2)
         values = (plant.phase,
                   repr(float(toe[:, 1].min())) if toe.size else repr(math.nan),
                   repr(float(stance[:, 1].min())) if stance.size else repr(math.nan),
                   *(str(int(c)) for c in counts), repr(float(log.max_constraint_m)))
-        bad = any(counts)
         self._pub_diag.publish(DiagnosticRecord(
-            stamp_s=plant.t_s, name='plant', level=1 if bad else 0,
-            message=f'{plant.phase.replace("_", " ")}' + (
-                ' (toe tension or ground penetration)' if bad else ''),
-            hardware_id='gait_plant',
-            values=tuple(zip(DS_DIAGNOSTICS, values, strict=True))))
+            stamp_s=plant.t_s, name='plant', level=level, message=message,
+            hardware_id='gait_plant', values=tuple(zip(DS_DIAGNOSTICS, values, strict=True))))
 
     def close(self) -> None:
         """Nothing to release (idempotent)."""
