@@ -260,3 +260,22 @@ def test_fast_function_densifies_and_reuses_its_buffers():
     assert f.call(z1)[0] is view  # the same buffer, overwritten
     with pytest.raises(ValueError):
         f.call(z1, z2)
+
+
+def test_fast_function_with_sparse_inputs_and_outputs_matches_its_formula():
+    import casadi as ca
+
+    from gait_plant.integrator import FastFunction
+    x = ca.SX.sym('x', ca.Sparsity.lower(3))   # a sparse input: densified by a wrapper
+    y = ca.SX.sym('y', 2)
+    f = ca.Function('f', [x, y], [ca.jacobian(ca.vertcat(y[0] * ca.sum1(x[:, 0]),
+                                                         ca.sin(y[1])), y),   # diagonal
+                                  ca.mtimes(x, ca.vertcat(y, 1.0))])
+    assert not f.sparsity_out(0).is_dense()
+    fast = FastFunction(f)
+    rng = np.random.default_rng(3)
+    for _ in range(3):   # (structural zeros stay zero across calls)
+        X, Y = np.tril(rng.normal(size=(3, 3))), rng.normal(size=2)
+        jac, prod = fast.call(X, Y)
+        np.testing.assert_array_equal(jac.T, np.diag([X[:, 0].sum(), np.cos(Y[1])]))
+        np.testing.assert_allclose(prod[0], X @ np.r_[Y, 1.0], rtol=0, atol=1e-15)

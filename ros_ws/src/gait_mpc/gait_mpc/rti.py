@@ -41,6 +41,7 @@ from typing import TYPE_CHECKING, Any
 import casadi as ca
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg.blas import dsyrk
 from scipy.linalg.lapack import dposv, dpotrf, dtrtrs
 
 from gait_mpc.ocp import CFLAGS
@@ -184,7 +185,6 @@ class RtiSolver:
         # The same QP data and check, evaluated apart for the warm active-set step.
         self._jac = FastFunction(jac)
         self._check = FastFunction(check)
-        self._eye = LEVENBERG * np.eye(nu * n)
         self._active = np.zeros(self.rows.size, dtype=np.int8)
         """Working-set guess per QP row: +1 upper bound active, -1 lower, 0 inactive (the
         last step's active set)."""
@@ -230,7 +230,10 @@ class RtiSolver:
         """
         # (FastFunction gives each output transposed: Jt is J', Jct is Jc')
         r, Jt, c0, Jct = self._jac.call(u, p)
-        H = Jt @ Jt.T + self._eye
+        # H = J'J + LEVENBERG I, its lower triangle only (all that dpotrf reads); Jt.T is
+        # J in Fortran order, so BLAS reads the buffer without a copy
+        H = dsyrk(1.0, Jt.T, trans=1, lower=1)
+        H.flat[::H.shape[0] + 1] += LEVENBERG
         grad = Jt @ r[0]
         Jc = Jct.T
         lo, hi = lbc - c0[0], ubc - c0[0]

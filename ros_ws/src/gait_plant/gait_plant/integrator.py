@@ -131,18 +131,18 @@ class FastFunction:
     ``call(*args)`` copies each argument (column-major, dense) into a preallocated float64
     array, evaluates, and returns the dense outputs as views of preallocated arrays, each
     shaped ``(columns, rows)``: the transpose of CasADi's (column-major) shape, i.e. one row
-    per output column. Sparse inputs or outputs are densified (structural zeros read as 0).
-    The views are overwritten by the next call: copy what you keep. Not re-entrant (one
-    caller at a time per instance).
+    per output column. A sparse output is evaluated into its nonzeros and scattered into its
+    dense array (structural zeros stay 0; no densifying wrapper function, which cost as much
+    as the Jacobians it wrapped); sparse inputs are densified by a wrapper. The views are
+    overwritten by the next call: copy what you keep. Not re-entrant (one caller at a time
+    per instance).
     """
 
     def __init__(self, f: ca.Function) -> None:
-        dense = all(f.sparsity_in(i).is_dense() for i in range(f.n_in())) and all(
-            f.sparsity_out(i).is_dense() for i in range(f.n_out()))
-        if not dense:
+        if not all(f.sparsity_in(i).is_dense() for i in range(f.n_in())):
             sym = ca.SX if f.is_a('SXFunction') else ca.MX
             ins = [sym.sym(f'i{i}', f.size1_in(i), f.size2_in(i)) for i in range(f.n_in())]
-            f = ca.Function(f.name(), ins, [ca.densify(o) for o in f.call(ins)])
+            f = ca.Function(f.name(), ins, f.call(ins))
         self.function = f
         self._buffer, self._eval = f.buffer()
         self._args = [np.zeros(f.nnz_in(i)) for i in range(f.n_in())]
@@ -151,13 +151,24 @@ class FastFunction:
             self._buffer.set_arg(i, memoryview(a))
         for i, r in enumerate(self._res):
             self._buffer.set_res(i, memoryview(r))
-        self._out = [r.reshape(f.size2_out(i), f.size1_out(i)) for i, r in enumerate(self._res)]
+        dense = [np.zeros(f.numel_out(i)) for i in range(f.n_out())]
+        self._scatter: list[tuple[NDArray[np.float64], NDArray[np.intp], NDArray]] = []
+        for i in range(f.n_out()):
+            sp = f.sparsity_out(i)
+            if sp.is_dense():
+                dense[i] = self._res[i]
+            else:   # column-major position of each nonzero
+                rows, cols = (np.asarray(v, dtype=np.intp) for v in sp.get_triplet())
+                self._scatter.append((dense[i], cols * sp.size1() + rows, self._res[i]))
+        self._out = [d.reshape(f.size2_out(i), f.size1_out(i)) for i, d in enumerate(dense)]
 
     def call(self, *args: ArrayLike) -> list[NDArray[np.float64]]:
         """Evaluate at ``args`` (one per input, any shape with that many values)."""
         for buf, value in zip(self._args, args, strict=True):
             buf[:] = np.ravel(value, order='F')
         self._eval()
+        for dense, where, nonzeros in self._scatter:
+            dense[where] = nonzeros
         return self._out
 
 
