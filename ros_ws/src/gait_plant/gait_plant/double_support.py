@@ -174,6 +174,7 @@ class DoubleSupportPlant(Plant):
         """The double-support step runs as compiled C (else on CasADi's virtual machine)."""
         self._kernel = compiled if compiled is not None else kernel
         self._periods: dict[int, FastFunction] = {}
+        self._f_input_ds = FastFunction(self.ds.f_input_matrix)   # (once a tick, published)
         self.phase = Phase.SINGLE
         self.toe = np.zeros(2)
         self.toe_flat = np.zeros(2)
@@ -522,7 +523,7 @@ class DoubleSupportPlant(Plant):
         if self.phase != Phase.DOUBLE:
             return super().generalised_torques(w)
         w = self.w if w is None else np.asarray(w, dtype=float)
-        C = np.asarray(self.ds.f_input_matrix(self.x[:_NZ], self.toe))
+        C = self._f_input_ds.call(self.x[:_NZ], self.toe)[0].T   # (5, 6)
         return C @ w
 
     def toe_world(self) -> NDArray[np.float64]:
