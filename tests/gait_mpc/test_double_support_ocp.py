@@ -94,6 +94,11 @@ def test_bad_settings() -> None:
         DoubleSupportSettings(tracking_coordinates='psi,knee')
     with pytest.raises(ConfigError, match='tracking_weight'):
         DoubleSupportSettings(tracking_weight=-1.0)
+    for steps in (0, 2.5, True):
+        with pytest.raises(ConfigError, match='rti_max_steps'):
+            DoubleSupportSettings(rti_max_steps=steps)
+    assert DoubleSupportSettings.from_mapping(
+        {'mpc': {'double_support': {'rti_max_steps': 2}}}).rti_max_steps == 2
     assert DoubleSupportSettings(tracking_coordinates='psi, alpha1').tracking_mask.tolist() \
         == [1.0, 1.0, 0.0, 0.0, 0.0]
     s = DoubleSupportSettings.from_mapping({'mpc': {'double_support': {'friction': 0.5}}})

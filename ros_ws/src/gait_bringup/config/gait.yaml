@@ -69,7 +69,7 @@ mpc:
       solver: rti
       knots: 12
       rti:
-        max_steps: 4
+        max_steps: 8
       max_iter: 100
       tol: 0.0001
       deadline_s: 0.0
@@ -121,6 +121,7 @@ mpc:
         trunk_tracking_weight: 300.0
         clearance_m: 0.115
         toe_off_lead_s: 0.06
+        rti_max_steps: 4
         rti_step_tol: 0.0
         toe_off_restart: true
     mode: predictive

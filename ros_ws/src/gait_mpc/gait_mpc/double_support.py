@@ -132,10 +132,10 @@ _FEASIBILITY_TOL = 1e-4
 RTI_ACCEPTABLE_VIOLATION = 1e-2
 """A real-time iteration still violating a constraint by at most this much (solver units:
 rad, m, m/s, forces over ``LAM_SCALE``; torques: ``RTI_ACCEPTABLE_TORQUE``) after
-``rti_max_steps`` steps is used (status ``ACCEPTABLE``) if the torques it applies now are
-within their bounds; more, or those out of bounds: IPOPT (lockstep) or the iterate as it is
-(realtime). Measured: such iterates come after a heel strike, with a future interval's ankle
-torque over its bound, and converge over the next control steps."""
+``DoubleSupportSettings.rti_max_steps`` steps is used (status ``ACCEPTABLE``) if the torques
+it applies now are within their bounds; more, or those out of bounds: IPOPT (lockstep) or the
+iterate as it is (realtime). Measured: such iterates come after a heel strike, with a future
+interval's ankle torque over its bound, and converge over the next control steps."""
 FORCE_TOL_N = 5.0
 """A real-time iterate may leave a ground-reaction row (compression, friction cone) violated
 by this much (N, under 1 % of body weight; ``_FEASIBILITY_TOL`` on the scaled rows is 0.03 N).
@@ -152,6 +152,11 @@ on iterating from the iterate kept) at about half the cost of that tick (on 08_0
 restart tick took 7-10 ms with four, 4-6 ms with one)."""
 RTI_STEP_TOL = 0.0
 """Default ``DoubleSupportSettings.rti_step_tol``: off."""
+RTI_MAX_STEPS = 4
+"""Default ``DoubleSupportSettings.rti_max_steps``. Measured (session 9): 8 leaves the ten
+shared walks the same to 0.01° but on the bundled default gait three heel-strike control
+steps whose fourth iterate was used (``RTI_UNCONVERGED``) then end with an applied torque
+out of bounds and fall back to IPOPT (1 IPOPT solve with 4 steps, 4 with 8)."""
 
 
 STANCE_DELAY: float = 0.2
@@ -241,9 +246,13 @@ class DoubleSupportSettings:
     (leave-one-out); the plant's ``DoubleSupportPlant(toe_off_lead_s=...)`` must be the
     same (the plant node reads the same key)."""
 
+    rti_max_steps: int = field(
+        default=RTI_MAX_STEPS, metadata=_key('mpc.double_support.rti_max_steps'))
+    """Gauss-Newton steps per control step at most (>= 1) in this mode; the seed mode's
+    ``mpc.rti.max_steps`` (default 8) does not apply here. Default ``RTI_MAX_STEPS``."""
     rti_step_tol: float = field(
         default=RTI_STEP_TOL, metadata=_key('mpc.double_support.rti_step_tol'))
-    """The real-time iteration takes another Gauss-Newton step (up to ``mpc.rti.max_steps``)
+    """The real-time iteration takes another Gauss-Newton step (up to ``rti_max_steps``)
     while the last one changed a scaled control (acceleration / 30 rad/s^2, toe multiplier
     / 1 kN, trailing-ankle torque / its half range) by more than this, even when the
     constraints already hold; 0 (the default) = off, stop once they hold (the seed mode's
@@ -263,6 +272,9 @@ class DoubleSupportSettings:
         key = {f.name: f.metadata['key'] for f in dataclasses.fields(self)}
         check_heel_rocker_pitch(self.heel_rocker_pitch_deg)
         check_heel_rocker_profile(self.heel_rocker_profile)
+        if isinstance(self.rti_max_steps, bool) or not (
+                isinstance(self.rti_max_steps, int) and self.rti_max_steps >= 1):
+            raise ConfigError(key['rti_max_steps'], self.rti_max_steps, 'an integer >= 1')
         if not (math.isfinite(self.rti_step_tol) and self.rti_step_tol >= 0):
             raise ConfigError(key['rti_step_tol'], self.rti_step_tol, 'a finite number >= 0')
         if self.target not in TARGETS:
@@ -816,8 +828,8 @@ class DoubleSupportMpc(Presolving):
         model: a ``gait_model.BipedModel``.
         settings: ``MpcSettings`` (weights, bounds, knots, solver). ``rti`` (the default):
             a real-time iteration (``gait_mpc.rti.RtiSolver`` on ``PhaseOcp``'s condensed
-            problem, up to ``rti_max_steps`` Gauss-Newton steps from the previous solution
-            shifted in time), with IPOPT for each step's presolve (``prepare``), for a step
+            problem, up to ``ds_settings.rti_max_steps`` Gauss-Newton steps from the previous
+            solution shifted in time), with IPOPT for each step's presolve (``prepare``), for a step
             without one and as the fallback; ``ipopt``: IPOPT every control step; ``fatrop``
             is replaced by ipopt; ``sqp_rti``: CasADi's sqpmethod, one iteration.
         ds_settings: friction, heel tolerance, foot geometry.
@@ -1052,7 +1064,8 @@ class DoubleSupportMpc(Presolving):
             controls = (self._shifted_controls(t_s, tau, h) if self._prev is not None else
                         self._cold_controls(tau, h, delta, x, plan))
             sol, torques, iterations, status_text = self._solve_rti(
-                controls, p, lbg, ubg, max_steps=1 if breaker else s.rti_max_steps)
+                controls, p, lbg, ubg,
+                max_steps=1 if breaker else self.ds_settings.rti_max_steps)
             if not breaker and self._toe_off_tick(t_s, plan):
                 sol, torques, iterations, status_text = self._restart(
                     (sol, torques, iterations, status_text), tau, h, delta, x, plan, p, lbg,

@@ -75,11 +75,13 @@ class MpcSettings:
     """Intervals of the shrinking horizon (>= 1), default 12. The first interval is one
     control period; the others share the rest of the step evenly (time-scaled grid), so
     the problem keeps its size while the horizon shrinks to the end of the step."""
-    rti_max_steps: int = field(default=4, metadata=_key('mpc.rti.max_steps'))
-    """``solver='rti'``: Gauss-Newton steps per control step at most (>= 1), default 4; the
+    rti_max_steps: int = field(default=8, metadata=_key('mpc.rti.max_steps'))
+    """``solver='rti'``: Gauss-Newton steps per control step at most (>= 1), default 8; the
     first step is always taken, another only while a constraint is violated by more than
     1e-4; if the check still fails, the full solver (FATROP) runs. With 2, 1-5 fallbacks per
-    six-trial run set the p99; with 4 none (docs/tuning.md, "Speed")."""
+    six-trial run set the p99; with 4 none on the six trials, but 08_06's second step start
+    fell back (about 100 ms); with 8 none (docs/tuning.md, "Speed"). The seed mode only:
+    double support has ``mpc.double_support.rti_max_steps``."""
     max_iter: int = field(default=100, metadata=_key('mpc.max_iter'))
     """Solver iteration limit per solve (>= 1), default 100 (``sqp_rti`` always does 1)."""
     tol: float = field(default=1e-4, metadata=_key('mpc.tol'))
