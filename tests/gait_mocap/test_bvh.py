@@ -197,3 +197,18 @@ def test_missing_leg_joints_and_missing_file(tmp_path: Path) -> None:
     (tmp_path / 'empty.bvh').write_bytes(b'')
     with pytest.raises(MocapFormatError, match='empty'):
         load_bvh(tmp_path / 'empty.bvh')
+
+
+def test_start_frames_of_a_segment_with_zero_length_frames_are_found_without_warnings() -> None:
+    import warnings
+
+    from gait_mocap.trial import detect_start_frames
+
+    t = np.arange(240) / 120.0
+    swing = np.stack([np.sin(2 * np.pi * t), -np.cos(2 * np.pi * t), 0 * t], axis=1)
+    collapsed = swing.copy()
+    collapsed[100:103] = 0.0   # two joints at one point for three frames
+    with warnings.catch_warnings():
+        warnings.simplefilter('error')
+        dropped, notes = detect_start_frames([swing, collapsed], None, 120.0)
+    assert dropped == () and notes == ()   # a smooth walk from its first frame

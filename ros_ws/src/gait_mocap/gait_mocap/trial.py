@@ -224,7 +224,10 @@ def detect_start_frames(
                 f'frame-to-frame change in mid-trial')
     accel = np.zeros(n - start)
     for seg in segments:
-        unit = seg[start:] / np.linalg.norm(seg[start:], axis=1, keepdims=True)
+        length = np.linalg.norm(seg[start:], axis=1, keepdims=True)
+        # (a segment of zero length, two joints at one point, has no direction: left at 0)
+        unit = np.divide(seg[start:], length, out=np.zeros_like(seg[start:], dtype=float),
+                         where=length > 0)
         acc = np.zeros(n - start)
         acc[1:-1] = np.linalg.norm(unit[2:] - 2.0 * unit[1:-1] + unit[:-2], axis=1)
         accel = np.maximum(accel, np.degrees(acc) * rate_hz**2)
