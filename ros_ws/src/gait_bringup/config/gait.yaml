@@ -120,6 +120,10 @@ mpc:
         stance_delay: 0.2
         trunk_tracking_weight: 300.0
         clearance_m: 0.115
+        clearance_span: contact_end
+        clearance_point: ankle
+        swing_foot_angle_deg: 10.0
+        clearance_duration_exponent: 0.0
         toe_off_lead_s: 0.06
         rti_step_tol: 0.0
         toe_off_restart: true

@@ -117,6 +117,7 @@ __all__ = [
     'landing_plans',
     'phase_grid',
     'phase_target',
+    'swing_toe_drop',
     'simulate_phases',
     'torque_bounds6',
 ]
@@ -152,6 +153,16 @@ on iterating from the iterate kept) at about half the cost of that tick (on 08_0
 restart tick took 7-10 ms with four, 4-6 ms with one)."""
 RTI_STEP_TOL = 0.0
 """Default ``DoubleSupportSettings.rti_step_tol``: off."""
+
+
+CLEARANCE_SPANS: tuple[str, ...] = ('contact_end', 'step')
+"""Values of ``DoubleSupportSettings.clearance_span``."""
+CLEARANCE_POINTS: tuple[str, ...] = ('ankle', 'toe')
+"""Values of ``DoubleSupportSettings.clearance_point``."""
+CLEARANCE_REFERENCE_STEP_S = 0.55
+"""Step duration (s) at which ``clearance_m`` is the lift whatever
+``clearance_duration_exponent`` (about the mean step of the six walks of normal pace the
+defaults were chosen on, 0.45-0.62 s)."""
 
 
 STANCE_DELAY: float = 0.2
@@ -233,7 +244,30 @@ class DoubleSupportSettings:
     Default 300 (leave-one-out)."""
     clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
     """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
-    ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out)."""
+    ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out). With
+    ``clearance_point='toe'`` the lift of the lower of ankle and toe."""
+    clearance_span: str = field(
+        default='contact_end', metadata=_key('mpc.double_support.clearance_span'))
+    """Over which part of the step the clearance profile's fractions
+    (``mpc.clearance.start_fraction``, ``end_fraction``) run, one of ``CLEARANCE_SPANS``:
+    ``'contact_end'`` (default: from the end of the toe contact, the toe off less
+    ``toe_off_lead_s``, to the step end) or ``'step'`` (the whole step, as the seed mode)."""
+    clearance_point: str = field(
+        default='ankle', metadata=_key('mpc.double_support.clearance_point'))
+    """Which point of the swing leg the clearance profile bounds in single support, one of
+    ``CLEARANCE_POINTS``: ``'ankle'`` (default) or ``'toe'``: the lower of the ankle and the
+    toe contact point of a foot held ``swing_foot_angle_deg`` dorsiflexed from
+    perpendicular to the shank, as a height on the ankle's scale (0 = the foot lying flat
+    on the ground line), so that a shank inclined backwards needs the ankle higher."""
+    swing_foot_angle_deg: float = field(
+        default=10.0, metadata=_key('mpc.double_support.swing_foot_angle_deg'))
+    """The swing foot's dorsiflexion from perpendicular to the shank (deg, -45 < v < 45)
+    for ``clearance_point='toe'``, default 10."""
+    clearance_duration_exponent: float = field(
+        default=0.0, metadata=_key('mpc.double_support.clearance_duration_exponent'))
+    """``p`` (>= 0) of the lift's dependence on the step duration ``T``: the lift is
+    ``clearance_m (CLEARANCE_REFERENCE_STEP_S / T)^p``; 0 (the default) = the same lift on
+    every step."""
     toe_off_lead_s: float = field(
         default=TOE_OFF_LEAD_S, metadata=_key('mpc.double_support.toe_off_lead_s'))
     """The toe contact ends this long (s, >= 0) before each plan's ``t_toe_off_s`` (not
@@ -265,6 +299,16 @@ class DoubleSupportSettings:
         check_heel_rocker_profile(self.heel_rocker_profile)
         if not (math.isfinite(self.rti_step_tol) and self.rti_step_tol >= 0):
             raise ConfigError(key['rti_step_tol'], self.rti_step_tol, 'a finite number >= 0')
+        if self.clearance_span not in CLEARANCE_SPANS:
+            raise ConfigError(key['clearance_span'], self.clearance_span,
+                              'one of ' + ', '.join(CLEARANCE_SPANS))
+        if self.clearance_point not in CLEARANCE_POINTS:
+            raise ConfigError(key['clearance_point'], self.clearance_point,
+                              'one of ' + ', '.join(CLEARANCE_POINTS))
+        if not (math.isfinite(self.swing_foot_angle_deg) and
+                -45.0 < self.swing_foot_angle_deg < 45.0):
+            raise ConfigError(key['swing_foot_angle_deg'], self.swing_foot_angle_deg,
+                              'a number in (-45, 45)')
         if self.target not in TARGETS:
             raise ConfigError(key['target'], self.target, 'one of ' + ', '.join(TARGETS))
         if not (math.isfinite(self.friction) and self.friction > 0):
@@ -275,7 +319,8 @@ class DoubleSupportSettings:
                               'names from ' + ', '.join(COORDINATES))
         for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
                      'toe_reach', 'tracking_weight', 'swing_tracking_weight', 'clearance_m',
-                     'toe_off_lead_s', 'trunk_tracking_weight'):
+                     'toe_off_lead_s', 'trunk_tracking_weight',
+                     'clearance_duration_exponent'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
@@ -337,6 +382,26 @@ TARGETS: tuple[str, ...] = ('next_step', 'swing_only')
 """End-of-step rate targets: ``'next_step'`` = all rates from the next plan's start
 (``relabel(next.dz0)``: the end of a step is the start of the next); ``'swing_only'`` = H5's
 ``gait_mpc.targets.terminal_target`` (the swing leg's rates from the next plan)."""
+
+
+def swing_toe_drop(beta: Any, foot_length_m: float, ankle_height_m: float,
+                   angle_rad: float) -> Any:
+    """How far (m, <= 0) the swing foot's toe point is below where it is with the foot flat.
+
+    The foot is held ``angle_rad`` dorsiflexed from perpendicular to the shank (absolute
+    angle ``beta``, rad, positive with the ankle ahead of the knee), its toe contact
+    ``foot_length_m`` ahead of the ankle and ``ankle_height_m`` below it:
+    ``min(0, lf sin(g) - ha cos(g) + ha)``, ``g = beta + angle``. 0 when the toe is at or
+    above its flat-foot height (then the ankle is the lower point). ``beta``: a number, an
+    array or a CasADi expression.
+    """
+    if isinstance(beta, (ca.SX, ca.MX)):
+        g = beta + angle_rad
+        return ca.fmin(0.0, foot_length_m * ca.sin(g) - ankle_height_m * ca.cos(g)
+                       + ankle_height_m)
+    g = np.asarray(beta, dtype=float) + angle_rad
+    return np.minimum(0.0, foot_length_m * np.sin(g) - ankle_height_m * np.cos(g)
+                      + ankle_height_m)
 
 
 def phase_target(plan: StepPlan, next_plan: StepPlan | None, mode: str = 'next_step'
@@ -632,6 +697,11 @@ class PhaseOcp:
         def state(k: int) -> ca.SX:
             return v[k * (sx + su):k * (sx + su) + sx]
 
+        self.toe_clearance = self.ds_settings.clearance_point == 'toe'
+        """Single-support knots bound the lower of the swing ankle and toe
+        (``swing_toe_drop``) instead of the ankle."""
+        foot_angle = math.radians(self.ds_settings.swing_foot_angle_deg)
+
         cost = 0
         g: list[ca.SX] = []
         res: list[ca.SX] = []
@@ -676,6 +746,10 @@ class PhaseOcp:
                                   knot_toe[0:2, k + 1], knot_toe[2:4, k + 1]))
             else:
                 g.append(f_knot(x1[:_NZ], RATE_SCALE * x1[_NZ:2 * _NZ], toe))
+            if self.toe_clearance:   # (a double-support knot keeps the trailing ankle)
+                g[-1] = g[-1] + ca.vertcat(ca.DM.zeros(self.N_KNOT_G - 1), (1 - dk) * (
+                    swing_toe_drop(x1[4], ds.foot.length_m, ds.foot.ankle_height_m,
+                                   foot_angle)))
             kinds += ['knot'] * self.N_KNOT_G
             cost += w_eff * hk * ca.sumsqr(w)
             cost += w_rate * rate_scale[k] * ca.sumsqr(w - wp)
@@ -1179,15 +1253,30 @@ class DoubleSupportMpc(Presolving):
             y_T = self._swing_end_height = self._height(plan.zT)
         y0 = -s.ground_tolerance_m
         yT = min(0.0, y_T) - s.ground_tolerance_m
-        span = max(plan.t_end_s - t_off, 1e-9)
-        frac = (t_s + tau - t_off) / span
-        low = clearance_profile(frac, y0=y0, yT=yT,
-                                height_m=self.ds_settings.clearance_m or s.clearance_m,
+        dss = self.ds_settings
+        t_from = plan.t_start_s if dss.clearance_span == 'step' else t_off
+        span = max(plan.t_end_s - t_from, 1e-9)
+        frac = (t_s + tau - t_from) / span
+        lift = dss.clearance_m or s.clearance_m
+        if dss.clearance_duration_exponent > 0:
+            lift *= (CLEARANCE_REFERENCE_STEP_S / max(plan.duration_s, 1e-9)) ** \
+                dss.clearance_duration_exponent
+        low = clearance_profile(frac, y0=y0, yT=yT, height_m=lift,
                                 start=s.clearance_start, end=s.clearance_end)
         if knot_toe is not None:   # the floor moves with the toe (0 at the step's toe point)
             heel = heel + (knot_toe[1:, 1] - self.toe[1])
-        low = np.where(np.asarray(delta) > 0.5, heel, low)
-        low[0] = min(low[0], self._height(x[:_NZ]) - s.ground_tolerance_m)
+        ds_knot = np.asarray(delta) > 0.5
+        now = self._height(x[:_NZ])
+        if self.ocp.toe_clearance:
+            # the toe is bounded once the profile starts rising (just after the toe contact
+            # the foot is still pitched on its toe, not held at the swing angle)
+            low = np.where(frac < s.clearance_start, -np.inf, low)
+            if not ds_knot[0]:
+                now += float(swing_toe_drop(x[4], self.ds.foot.length_m,
+                                            self.ds.foot.ankle_height_m,
+                                            math.radians(dss.swing_foot_angle_deg)))
+        low = np.where(ds_knot, heel, low)
+        low[0] = min(low[0], now - s.ground_tolerance_m)
         return low
 
     def _height(self, z: NDArray) -> float:
