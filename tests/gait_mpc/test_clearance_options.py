@@ -1,4 +1,4 @@
-"""The swing-ankle clearance of the double-support MPC: span and step-duration scaling."""
+"""The swing clearance of the double-support MPC: span, step-duration scaling, toe point."""
 
 from __future__ import annotations
 
