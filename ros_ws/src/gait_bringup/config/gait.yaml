@@ -120,12 +120,12 @@ mpc:
         stance_delay: 0.2
         trunk_tracking_weight: 300.0
         clearance_m: 0.115
-        clearance_span: contact_end
-        clearance_point: ankle
+        clearance_span: contact_end   # experimental (docs/speeds.md, session 9): contact_end or step
+        clearance_point: ankle   # experimental: ankle or toe (a foot held swing_foot_angle_deg)
         swing_foot_angle_deg: 10.0
-        clearance_duration_exponent: 0.0
+        clearance_duration_exponent: 0.0   # experimental: lift x (0.55 s / step)^p; 0 = off
         toe_off_lead_s: 0.06
-        rti_max_steps: 4
+        rti_max_steps: 4   # this mode's Gauss-Newton steps per control step at most
         rti_step_tol: 0.0
         toe_off_restart: true
     mode: predictive
