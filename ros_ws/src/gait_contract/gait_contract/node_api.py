@@ -16,8 +16,7 @@ from gait_contract.errors import ConfigError
 from gait_contract.topics import Topic
 
 __all__ = ['DEFAULT_STATUS_PERIOD_S', 'STATUS_PERIOD_KEY', 'GaitNode', 'NodeContext', 'Publisher',
-           'StatusThrottle', 'WarnOnce',
-           'status_throttle']
+           'StatusThrottle', 'WarnOnce', 'status_throttle']
 
 STATUS_PERIOD_KEY = 'diagnostics.period_s'
 """Parameter: the longest time (s, node clock) between two ``/diagnostics`` statuses of a node
