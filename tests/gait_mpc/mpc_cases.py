@@ -1,4 +1,5 @@
-"""Shared test cases for the MPC tests: a model, a nearby reachable step, a linear model."""
+"""Shared test cases for the MPC tests: a model, a nearby reachable step, a linear model, the
+bundled default gait's schedule and its landing-consistent double-support plans."""
 
 from __future__ import annotations
 
@@ -17,6 +18,24 @@ def model():
     """The default (de Leva, 70 kg, 1.78 m) nonlinear model, cached by gait_model."""
     return CONFIG.build()
 
+
+
+def default_gait_schedule(steps: int = 2):
+    """The bundled default gait's ``Schedule`` of ``steps`` steps, in the model's lengths."""
+    from gait_mocap.playback import load_schedule
+
+    params = CONFIG.parameters()
+    return load_schedule(None, steps=steps, thigh_length_m=params.La,
+                         shin_length_m=params.Lb)[2]
+
+
+def landing_plans_of(schedule, mpc):
+    """``schedule``'s plans with landing-consistent boundaries for the double-support
+    ``mpc`` (``gait_mpc.double_support.landing_plans`` with its foot)."""
+    from gait_mpc.double_support import landing_plans
+
+    return landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
+                         mpc.ds)
 
 Z_NEAR = np.array([0.05, 0.0, -0.1, 0.05, -0.4])
 """A single-support posture with the swing ankle about 3 cm above the ground (rad)."""

@@ -5,18 +5,17 @@ from __future__ import annotations
 import dataclasses
 
 import casadi as ca
+import mpc_cases as cases
 import numpy as np
 import pytest
 
 from gait_contract.errors import ConfigError
 from gait_contract.schedule import quantise_plans
-from gait_mocap.playback import load_schedule
 from gait_model.config import ModelConfig
 from gait_mpc.double_support import (
     CLEARANCE_REFERENCE_STEP_S,
     DoubleSupportMpc,
     DoubleSupportSettings,
-    landing_plans,
     phase_grid,
     swing_toe_drop,
 )
@@ -30,13 +29,10 @@ SETTINGS = MpcSettings(jit=False)
 @pytest.fixture(scope='module')
 def setup():
     """A controller (not run) and the first quantised plan of the bundled default gait."""
-    params = CONFIG.parameters()
     model = CONFIG.build()
-    _, _, schedule = load_schedule(None, steps=2, thigh_length_m=params.La,
-                                   shin_length_m=params.Lb)
+    schedule = cases.default_gait_schedule()
     mpc = DoubleSupportMpc(model, SETTINGS)
-    plans = landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
-                          mpc.ds)
+    plans = cases.landing_plans_of(schedule, mpc)
     return mpc, quantise_plans(plans, SETTINGS.rate_hz)[0]
 
 

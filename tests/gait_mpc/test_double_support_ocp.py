@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 
+import mpc_cases as cases
 import numpy as np
 import pytest
 
@@ -11,7 +12,6 @@ from gait_contract.errors import ConfigError
 from gait_contract.joints import Stance
 from gait_contract.records import StepPlan
 from gait_contract.schedule import quantise_plans
-from gait_mocap.playback import load_schedule
 from gait_model.config import ModelConfig
 from gait_model.dynamics import relabel
 from gait_mpc.double_support import (
@@ -20,7 +20,6 @@ from gait_mpc.double_support import (
     DoubleSupportSettings,
     boundary_reference,
     captured_boundary_plans,
-    landing_plans,
     phase_grid,
     phase_target,
     simulate_phases,
@@ -35,15 +34,12 @@ SETTINGS = MpcSettings(jit=False, solve_budget_s=60.0)   # (no wall-clock limit 
 @pytest.fixture(scope='module')
 def walk():
     """Two steps of the bundled default gait with landing-consistent boundaries, simulated."""
-    params = CONFIG.parameters()
     model = CONFIG.build()
-    _, _, schedule = load_schedule(None, steps=2, thigh_length_m=params.La,
-                                   shin_length_m=params.Lb)
+    schedule = cases.default_gait_schedule()
     reference = boundary_reference(captured_boundary_plans(schedule.plans,
                                                            schedule.fd_stance_rates))
     mpc = DoubleSupportMpc(model, SETTINGS, reference=reference)
-    plans = landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
-                          mpc.ds)
+    plans = cases.landing_plans_of(schedule, mpc)
     return mpc, plans, simulate_phases(plans, model, SETTINGS, mpc=mpc)
 
 
@@ -285,9 +281,7 @@ def test_closed_loop_double_support(walk) -> None:
 
 def test_without_double_support_the_plans_run_in_single_support() -> None:
     model = CONFIG.build()
-    params = CONFIG.parameters()
-    _, _, schedule = load_schedule(None, steps=1, thigh_length_m=params.La,
-                                   shin_length_m=params.Lb)
+    schedule = cases.default_gait_schedule(steps=1)
     plan = dataclasses.replace(schedule.plans[0], t_toe_off_s=schedule.plans[0].t_start_s)
     out = simulate_phases([plan], model, SETTINGS.replace(knots=8))
     assert out.phase.sum() == 0 and out.toe_force.shape[0] == 0

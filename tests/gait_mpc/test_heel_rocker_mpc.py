@@ -4,17 +4,16 @@ from __future__ import annotations
 
 import math
 
+import mpc_cases as cases
 import numpy as np
 import pytest
 
 from gait_contract.errors import ConfigError
-from gait_mocap.playback import load_schedule
 from gait_model.config import ModelConfig
 from gait_model.double_support import HEEL_ROCKER_KEY, HEEL_ROCKER_PROFILE_KEY
 from gait_mpc.double_support import (
     DoubleSupportMpc,
     DoubleSupportSettings,
-    landing_plans,
     phase_target,
 )
 from gait_mpc.settings import MpcSettings
@@ -26,13 +25,10 @@ SETTINGS = MpcSettings(jit=False, solver='ipopt', solve_budget_s=60.0)
 
 @pytest.fixture(scope='module')
 def step():
-    params = CONFIG.parameters()
     model = CONFIG.build()
-    _, _, schedule = load_schedule(None, steps=2, thigh_length_m=params.La,
-                                   shin_length_m=params.Lb)
+    schedule = cases.default_gait_schedule()
     mpc = DoubleSupportMpc(model, SETTINGS)
-    plans = landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
-                          mpc.ds)
+    plans = cases.landing_plans_of(schedule, mpc)
     target = phase_target(plans[0], plans[1])
     return model, target, nominal_start_state(target, None)
 
