@@ -45,3 +45,41 @@ def test_settings_are_checked_like_a_batch_grid(capsys: pytest.CaptureFixture[st
     assert main(['seed', 'nowhere.bvh']) == 2
     assert 'no such motion-capture file' in capsys.readouterr().err
     assert main(['seed', 'x.bvh', '--set', 'novalue']) == 2
+
+
+@needs_shared
+def test_run_set_is_the_parameter_file_override_and_wins_over_it(tmp_path: Path) -> None:
+    from gait_sim.cli.main import main as gait_sim
+
+    config = tmp_path / 'knots.yaml'
+    config.write_text('mpc:\n  ros__parameters:\n    mpc:\n      jit: false\n      knots: 8\n')
+    common = ['run', '--mocap', str(SHARED / '08_03.bvh'), '--steps', '1', '--phases', 'seed',
+              '--no-progress']
+
+    def run(name: str, *extra: str) -> dict:
+        assert gait_sim([*common, *extra, '--out', str(tmp_path / name)]) == 0
+        return json.loads((tmp_path / name / 'metrics.json').read_text())
+
+    by_file = run('file', '--config', str(config))
+    by_set = run('set', '--set', 'mpc.mpc.jit=false', '--set', 'mpc.mpc.knots=8')
+    assert by_set['rms_deg'] == by_file['rms_deg'] and by_set['steps'] == by_file['steps']
+    over = run('over', '--config', str(config), '--set', 'mpc.mpc.knots=12')
+    plain = run('plain', '--set', 'mpc.mpc.jit=false')   # knots 12 by default
+    assert over['rms_deg'] == plain['rms_deg']
+    assert over['rms_deg'] != by_file['rms_deg']          # 12 knots, not the file's 8
+
+
+@pytest.mark.parametrize(('item', 'needle'), [
+    ('novalue', 'expected KEY=VALUE'),
+    ('steps=3', '--steps'),
+    ('mpc.mpc.no_such_key=1', 'no_such_key'),
+    ('mpc.mpc.knots=many', 'mpc.mpc.knots'),
+])
+def test_run_set_refuses_bad_items_in_one_line(tmp_path: Path, item: str, needle: str,
+                                               capsys: pytest.CaptureFixture[str]) -> None:
+    from gait_sim.cli.main import main as gait_sim
+
+    assert gait_sim(['run', '--set', item, '--out', str(tmp_path / 'x')]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and needle in err[0] and 'Traceback' not in err[0]
+    assert not (tmp_path / 'x').exists()

@@ -70,6 +70,7 @@ __all__ = [
     'is_complete',
     'load_grid',
     'parse_grid',
+    'parse_settings',
     'plan_batch',
     'resolve_trials',
     'run_batch',
@@ -220,6 +221,28 @@ def _check_run_value(key: str, value: Any) -> Any:
     except GaitInputError as err:
         raise GaitInputError(f'{value!r}: {str(err).partition(": ")[2]}') from None
     return float(value)
+
+
+def parse_settings(items: Sequence[str], source: str = '--set') -> Setting:
+    """``KEY=VALUE`` items -> one ``Setting``, checked as a grid is (values parsed as YAML).
+
+    The keys of a grid: ``<node>.<param>``, ``*.<param>`` (every node that declares it) or a
+    run-level key (``RUN_KEYS``). Used by ``gait-sim run --set`` and the experiment driver.
+
+    Raises:
+        GaitInputError: one line: an item without ``=``, a key given twice, or what
+            ``parse_grid`` refuses.
+    """
+    tree: dict[str, list[Any]] = {}
+    for item in items:
+        key, eq, text = item.partition('=')
+        if not eq or not key:
+            raise GaitInputError(f'{source} {item!r}: expected KEY=VALUE')
+        if key in tree:
+            raise GaitInputError(f'{source} {key}: given twice')
+        tree[key] = [yaml.safe_load(text)]
+    (setting,) = parse_grid(tree, source=source).settings()
+    return setting
 
 
 def parse_grid(

@@ -32,12 +32,11 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-import yaml
-
 from gait_contract.errors import GaitInputError
 from gait_contract.joints import SEGMENTS
 from gait_contract.schedule import PHASES
 from gait_contract.timing import TIMINGS
+from gait_sim.batch import parse_settings
 
 __all__ = ['TrialScore', 'main', 'parse_settings', 'run_trial']
 
@@ -69,22 +68,6 @@ class TrialScore:
         return (f'{self.trial:<12} RMS {rms}  end-point max {self.endpoint_max_deg:5.2f}  '
                 f'solves {mpc.get("solves")} failed {mpc.get("failures")} held '
                 f'{timing.get("held_commands")}')
-
-
-def parse_settings(items: Sequence[str]) -> Any:
-    """``KEY=VALUE`` items -> one ``gait_sim.batch.Setting`` (checked as a batch grid is)."""
-    from gait_sim.batch import parse_grid
-
-    tree: dict[str, list[Any]] = {}
-    for item in items:
-        key, eq, text = item.partition('=')
-        if not eq or not key:
-            raise GaitInputError(f'--set {item!r}: expected KEY=VALUE')
-        if key in tree:
-            raise GaitInputError(f'--set {key}: given twice')
-        tree[key] = [yaml.safe_load(text)]
-    (setting,) = parse_grid(tree, source='--set').settings()
-    return setting
 
 
 def run_trial(trial: str | Path, phases: str, setting: Any, *, steps: int = 2,

@@ -35,6 +35,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              '(lockstep)')
     parser.add_argument('--config', type=existing_file, metavar='YAML',
                         help='ROS 2 parameter file (the one the launch file uses)')
+    parser.add_argument('--set', action='append', default=[], metavar='KEY=VALUE',
+                        help='one node parameter, as a batch grid key: <node>.<param> or '
+                             '*.<param> (every node that declares it), the value as YAML '
+                             '(mpc.mpc.knots=16, \'*.model.heel_rocker_pitch_deg=10.0\'); '
+                             'repeatable; wins over --config')
     parser.add_argument('--out', type=Path, required=True, metavar='DIR',
                         help='output directory (DIR/bag must not exist)')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
@@ -64,14 +69,21 @@ def main(args: argparse.Namespace) -> int:
 
     from gait_contract.errors import GaitInputError
     from gait_record.metrics import status_warning, summarise_metrics
+    from gait_sim.batch import RUN_KEYS, parse_settings
     from gait_sim.pipeline import RunRequest, run_pipeline
 
+    setting = parse_settings(args.set)
+    run_level = [key for key in setting.as_dict() if key in RUN_KEYS]
+    if run_level:
+        raise GaitInputError(f'--set {run_level[0]}: a run option, not a node parameter; use '
+                             f'--{run_level[0].split("_")[0]}')
     if args.rate is not None and not args.live:
         raise GaitInputError('--rate paces the clock for --live only; add --live or drop --rate')
     req = RunRequest(out_dir=args.out, mocap=args.mocap, mass_kg=args.mass,
                      height_m=args.height, steps=args.steps, mode=args.mode,
                      phases=args.phases, timing=args.timing, config=args.config,
                      paced=args.live, rate=args.rate or 1.0)
+    req = setting.apply(req)   # (node overrides: they win over --config)
     if args.live:
         from gait_sim.live import LiveServer
 
