@@ -203,14 +203,18 @@ def test_bad_file_is_a_clear_error(tmp_path: Path) -> None:
 
 
 def test_double_support_plans_are_the_landing_consistent_ones() -> None:
-    """phases=double-support: the same steps and postures, boundary rates after the landing."""
+    """phases=double-support: the same steps and postures, boundary rates after the landing.
+
+    With the pinned stance ankle (heel rocker off); the rolling landing of the default:
+    ``tests/gait_mpc/test_heel_rocker_mpc.py``.
+    """
     from gait_contract.errors import ConfigError
-    from gait_model.double_support import build_double_support
+    from gait_model.double_support import HEEL_ROCKER_KEY, build_double_support
     from gait_model.dynamics import relabel
     from gait_mpc.double_support import DoubleSupportSettings, landing_plans
 
     seed = PlaybackNode(FakeContext(steps=2, phases='seed'))
-    ctx = FakeContext(steps=2, phases='double-support')
+    ctx = FakeContext(steps=2, phases='double-support', **{HEEL_ROCKER_KEY: 0.0})
     node = PlaybackNode(ctx)
     published = [StepPlan.from_array(r.data) for _, r in ctx.published[STEP_PLAN.name]]
     for a, b in zip(published, node.plans, strict=True):

@@ -72,9 +72,10 @@ def test_quadratic_derivatives_are_finite_differences() -> None:
     assert abs(r.pitch(T1 - 1e-9, T0, T1)[1][0]) < 1e-6
 
 
-def test_smoothstep_is_the_default_and_bit_identical() -> None:
+def test_smoothstep_is_the_class_default_and_bit_identical() -> None:
     assert HEEL_ROCKER_PROFILES == ('smoothstep', 'quadratic')
-    assert FOOT_PARAMETERS['model.heel_rocker_profile'] == 'smoothstep'
+    # the node parameters roll with the quadratic profile; the class keeps smoothstep
+    assert FOOT_PARAMETERS['model.heel_rocker_profile'] == 'quadratic'
     a, b = heel_rocker(25.0, H), heel_rocker(25.0, H, profile='smoothstep')
     assert a == b and a.profile == 'smoothstep'
     t = np.linspace(T0 - 0.02, T1 + 0.02, 41)

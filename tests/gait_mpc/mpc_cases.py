@@ -29,13 +29,25 @@ def default_gait_schedule(steps: int = 2):
                          shin_length_m=params.Lb)[2]
 
 
+def pinned_ds():
+    """``DoubleSupportSettings`` with the stance ankle pinned (heel rocker off) and the
+    swing-thigh weight chosen for it (1e3): the double-support unit cases were written for
+    this model and check the OCP machinery on it; the default rolls (``test_heel_rocker_*``,
+    the pipeline tests)."""
+    from gait_mpc.double_support import DoubleSupportSettings
+
+    return DoubleSupportSettings(heel_rocker_pitch_deg=0.0, swing_tracking_weight=1e3)
+
+
 def landing_plans_of(schedule, mpc):
     """``schedule``'s plans with landing-consistent boundaries for the double-support
-    ``mpc`` (``gait_mpc.double_support.landing_plans`` with its foot)."""
+    ``mpc`` (``gait_mpc.double_support.landing_plans`` with its foot, heel rocker and toe-off
+    lead, as the playback node makes them)."""
     from gait_mpc.double_support import landing_plans
 
     return landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
-                         mpc.ds)
+                         mpc.ds, rocker=mpc.rocker,
+                         toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
 
 Z_NEAR = np.array([0.05, 0.0, -0.1, 0.05, -0.4])
 """A single-support posture with the swing ankle about 3 cm above the ground (rad)."""

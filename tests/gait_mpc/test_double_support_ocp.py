@@ -29,6 +29,7 @@ from gait_mpc.settings import MpcSettings
 
 CONFIG = ModelConfig()
 SETTINGS = MpcSettings(jit=False, solve_budget_s=60.0)   # (no wall-clock limit in tests)
+PINNED = cases.pinned_ds()   # (the model these cases check the OCP machinery on)
 
 
 @pytest.fixture(scope='module')
@@ -38,7 +39,7 @@ def walk():
     schedule = cases.default_gait_schedule()
     reference = boundary_reference(captured_boundary_plans(schedule.plans,
                                                            schedule.fd_stance_rates))
-    mpc = DoubleSupportMpc(model, SETTINGS, reference=reference)
+    mpc = DoubleSupportMpc(model, SETTINGS, PINNED, reference=reference)
     plans = cases.landing_plans_of(schedule, mpc)
     return mpc, plans, simulate_phases(plans, model, SETTINGS, mpc=mpc)
 
@@ -295,7 +296,7 @@ def ipopt_instance(walk):
     from gait_mpc.rti import RtiSolver
 
     mpc, plans, _ = walk
-    tight = DoubleSupportMpc(mpc.model, SETTINGS.replace(solver='ipopt', tol=1e-10),
+    tight = DoubleSupportMpc(mpc.model, SETTINGS.replace(solver='ipopt', tol=1e-10), PINNED,
                              reference=mpc.reference)
     q = quantise_plans(plans, SETTINGS.rate_hz)
     plan = phase_target(q[0], q[1])
@@ -421,7 +422,7 @@ def test_real_time_iteration_walk_matches_ipopt_every_step(walk) -> None:
     assert statuses.count('Solve_Succeeded') <= 3
     model = CONFIG.build()
     full = simulate_phases(plans, model, SETTINGS.replace(solver='ipopt'),
-                           reference=mpc.reference)
+                           reference=mpc.reference, ds_settings=PINNED)
     assert full.loop.failures == 0
     # (one Gauss-Newton step per control step is not a converged solve: measured 0.05-0.37
     # deg RMS here, and within 0.1 deg of IPOPT's RMS vs the capture on the six CMU trials)
@@ -434,7 +435,7 @@ def test_toe_off_restart_keeps_the_cheaper_iterate(walk) -> None:
     """Once per step, at its first tick after the toe off, the iteration also runs from the
     cold guess and the cheaper checked iterate is used; the warm one keeps its active set."""
     walked, plans, _ = walk
-    mpc = DoubleSupportMpc(walked.model, SETTINGS, reference=walked.reference)
+    mpc = DoubleSupportMpc(walked.model, SETTINGS, PINNED, reference=walked.reference)
     assert mpc.ds_settings.toe_off_restart
     simulate_phases(plans[:1], walked.model, SETTINGS, mpc=mpc)
     assert mpc._restarted == {plans[0].index}               # the step's toe off, once
@@ -478,7 +479,7 @@ def test_a_controller_that_cannot_follow_stops_paying_for_full_solves(walk) -> N
     weak = SETTINGS.replace(hip_flexion_nm=5.0, hip_extension_nm=5.0, knee_extension_nm=5.0,
                             knee_flexion_nm=5.0, ankle_plantarflexion_nm=5.0,
                             ankle_dorsiflexion_nm=5.0)
-    core = DoubleSupportMpc(mpc.model, weak, reference=mpc.reference)
+    core = DoubleSupportMpc(mpc.model, weak, PINNED, reference=mpc.reference)
     q = quantise_plans(plans, SETTINGS.rate_hz)
     plan = phase_target(q[0], q[1])
     assert core.prepare(plan, np.concatenate([plan.z0, plan.dz0])).held

@@ -27,7 +27,7 @@ SETTINGS = MpcSettings(jit=False, solver='ipopt', solve_budget_s=60.0)
 def step():
     model = CONFIG.build()
     schedule = cases.default_gait_schedule()
-    mpc = DoubleSupportMpc(model, SETTINGS)
+    mpc = DoubleSupportMpc(model, SETTINGS, cases.pinned_ds())   # (landing at rest)
     plans = cases.landing_plans_of(schedule, mpc)
     target = phase_target(plans[0], plans[1])
     return model, target, nominal_start_state(target, None)
@@ -63,7 +63,7 @@ def test_bad_pitch_is_a_config_error() -> None:
     for bad in (-1.0, 60.0, 90.0, float('nan'), float('inf')):
         with pytest.raises(ConfigError, match='heel_rocker'):
             DoubleSupportSettings(heel_rocker_pitch_deg=bad)
-    assert DoubleSupportSettings.PARAMETERS[HEEL_ROCKER_KEY] == 0.0
+    assert DoubleSupportSettings.PARAMETERS[HEEL_ROCKER_KEY] == 10.0   # (the default rolls)
 
 
 def test_the_nodes_read_the_pitch_and_reject_a_bad_one() -> None:
@@ -88,7 +88,7 @@ def test_the_nodes_read_the_pitch_and_reject_a_bad_one() -> None:
 
 def test_off_gives_the_parameters_and_bounds_of_the_pinned_ocp(step) -> None:
     model, target, x0 = step
-    mpc = DoubleSupportMpc(model, SETTINGS)
+    mpc = DoubleSupportMpc(model, SETTINGS, cases.pinned_ds())
     assert not mpc.ocp.moving and not mpc.rocker.active
     seen = _capture(mpc)
     mpc.solve(target.t_start_s, x0, target)
@@ -111,7 +111,7 @@ def test_off_gives_the_parameters_and_bounds_of_the_pinned_ocp(step) -> None:
 
 def test_one_solve_keeps_the_moving_toe_and_the_fictitious_force(step) -> None:
     model, target, x0 = step
-    dss = DoubleSupportSettings(heel_rocker_pitch_deg=2.5)
+    dss = DoubleSupportSettings(heel_rocker_pitch_deg=2.5, heel_rocker_profile='smoothstep')
     mpc = DoubleSupportMpc(model, SETTINGS, dss)
     assert mpc.ocp.moving
     seen = _capture(mpc)
@@ -157,17 +157,17 @@ def test_the_profile_is_read_by_the_nodes_and_checked() -> None:
     from gait_plant.plant_node import PlantNode
     from tests.fake_context import Bus, FakeContext
 
-    assert DoubleSupportSettings.PARAMETERS[HEEL_ROCKER_PROFILE_KEY] == 'smoothstep'
+    assert DoubleSupportSettings.PARAMETERS[HEEL_ROCKER_PROFILE_KEY] == 'quadratic'
     with pytest.raises(ConfigError, match='heel_rocker_profile'):
         DoubleSupportSettings(heel_rocker_profile='linear')
     ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0}
     fast = {**ds, 'mpc.jit': False, 'mpc.knots': 6}
-    q = {HEEL_ROCKER_PROFILE_KEY: 'quadratic'}
+    q = {HEEL_ROCKER_PROFILE_KEY: 'smoothstep'}
     plant = PlantNode(FakeContext(PlantNode, Bus(), {**ds, **q}))
     mpc = MpcNode(FakeContext(MpcNode, Bus(), {**fast, **q}))
-    assert plant.plant.rocker.profile == mpc.mpc.rocker.profile == 'quadratic'
+    assert plant.plant.rocker.profile == mpc.mpc.rocker.profile == 'smoothstep'
     assert plant.plant.rocker == mpc.mpc.rocker
-    assert PlantNode(FakeContext(PlantNode, Bus(), ds)).plant.rocker.profile == 'smoothstep'
+    assert PlantNode(FakeContext(PlantNode, Bus(), ds)).plant.rocker.profile == 'quadratic'
     for node, over in ((PlantNode, ds), (MpcNode, fast)):
         with pytest.raises(ConfigError, match='heel_rocker_profile'):
             node(FakeContext(node, Bus(), {**over, HEEL_ROCKER_PROFILE_KEY: 'cubic'}))
@@ -175,7 +175,8 @@ def test_the_profile_is_read_by_the_nodes_and_checked() -> None:
 
 def test_prepare_projects_the_nominal_start_onto_the_rolling_frame(step) -> None:
     model, target, x0 = step
-    smooth = DoubleSupportMpc(model, SETTINGS, DoubleSupportSettings(heel_rocker_pitch_deg=5.0))
+    smooth = DoubleSupportMpc(model, SETTINGS, DoubleSupportSettings(
+        heel_rocker_pitch_deg=5.0, heel_rocker_profile='smoothstep'))
     assert smooth.start_ankle_velocity(target) is None      # lands at rest: unchanged
     dss = DoubleSupportSettings(heel_rocker_pitch_deg=5.0, heel_rocker_profile='quadratic')
     mpc = DoubleSupportMpc(model, SETTINGS, dss)
@@ -206,8 +207,10 @@ def test_the_playback_lands_its_plans_rolling_with_the_quadratic_profile() -> No
     from tests.fake_context import Bus, FakeContext
 
     ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0}
-    pinned = PlaybackNode(FakeContext(PlaybackNode, Bus(), {'phases': 'double-support'}))
-    smooth = PlaybackNode(FakeContext(PlaybackNode, Bus(), ds))
+    pinned = PlaybackNode(FakeContext(PlaybackNode, Bus(), {'phases': 'double-support',
+                                                            HEEL_ROCKER_KEY: 0.0}))
+    smooth = PlaybackNode(FakeContext(PlaybackNode, Bus(),
+                                      {**ds, HEEL_ROCKER_PROFILE_KEY: 'smoothstep'}))
     quad = PlaybackNode(FakeContext(PlaybackNode, Bus(),
                                     {**ds, HEEL_ROCKER_PROFILE_KEY: 'quadratic'}))
     assert PlaybackNode.PARAMETERS[TOE_OFF_LEAD_KEY] == 0.06

@@ -125,19 +125,23 @@ def test_plant_and_mpc_nodes_close_the_loop_on_one_bus(timing):
     assert np.degrees(np.abs(err)).max() < 1.0
 
 
-def _default_gait(steps=2):
-    """The default gait's schedule and its landing-consistent plans (the playback's)."""
+def _default_gait(steps=2, pinned=False):
+    """The default gait's schedule and its landing-consistent plans (the playback's, with
+    the default foot and heel rocker, or the stance ankle pinned)."""
     from gait_mocap.playback import double_support_plans, load_schedule
+    from gait_model.double_support import heel_rocker_from
     from gait_plant.plant_node import FOOT_PARAMETERS, foot_geometry
 
     p = cases.CONFIG.parameters()
     _, _, sch = load_schedule(None, steps=steps, thigh_length_m=p.La, shin_length_m=p.Lb)
-    return sch, double_support_plans(sch, cases.model(),
-                                     foot_geometry(FOOT_PARAMETERS.__getitem__, p.height_m))
+    foot = foot_geometry(FOOT_PARAMETERS.__getitem__, p.height_m)
+    rocker = None if pinned else heel_rocker_from(FOOT_PARAMETERS.__getitem__, p.height_m, foot)
+    return sch, double_support_plans(sch, cases.model(), foot, rocker=rocker)
 
 
 def test_double_support_node_solves_with_the_phase_aware_mpc():
     from gait_contract.schedule import quantise_plans
+    from gait_model.double_support import HEEL_ROCKER_KEY
     from gait_mpc.double_support import (
         DoubleSupportMpc,
         boundary_reference,
@@ -148,10 +152,12 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
     from gait_mpc.targets import nominal_start_state
 
     bus = Bus()
-    n = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'phases': 'double-support'}))
+    # (pinned stance ankle: 6 knots are too few for the default rolling foot's first solve)
+    n = MpcNode(FakeContext(MpcNode, bus, {**FAST, 'phases': 'double-support',
+                                           HEEL_ROCKER_KEY: 0.0}))
     assert isinstance(n.mpc, DoubleSupportMpc) and n.settings.solver == 'rti'
     assert n.mpc.reference is None and n.ds_settings.tracking_weight > 0
-    sch, plans = _default_gait()
+    sch, plans = _default_gait(pinned=True)
     for plan in plans:
         bus.deliver(STEP_PLAN, plan.to_record())
     # the capture's boundary states come from the playback, on a topic (not the file)
@@ -169,7 +175,7 @@ def test_double_support_node_solves_with_the_phase_aware_mpc():
     reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates),
                                    swing_fraction=n.ds_settings.swing_fraction,
                                    stance_delay=n.ds_settings.stance_delay)
-    core = DoubleSupportMpc(cases.model(), MpcSettings(knots=6, jit=False),
+    core = DoubleSupportMpc(cases.model(), MpcSettings(knots=6, jit=False), n.ds_settings,
                             reference=reference)
     t0, t1 = phase_target(q0, q1), phase_target(q1, None)   # presolved as the node does
     core.prepare(t0, nominal_start_state(t0, None))

@@ -38,7 +38,7 @@ def _walk(settings: MpcSettings):
     model = config.build()
     _, _, sch = load_schedule(None, steps=1, thigh_length_m=params.La,
                               shin_length_m=params.Lb)
-    dss = DoubleSupportSettings()
+    dss = DoubleSupportSettings(heel_rocker_pitch_deg=0.0)   # the baselines' pinned OCP
     reference = boundary_reference(captured_boundary_plans(sch.plans, sch.fd_stance_rates),
                                    swing_fraction=dss.swing_fraction,
                                    stance_delay=dss.stance_delay)
@@ -217,3 +217,13 @@ def test_recorder_restores_the_solvers(walk):
                            ds=mpc.ds)
     with pytest.raises(ValueError, match='ipopt'), pb.record_phase_instances(rti):
         pass
+
+
+def test_a_rolling_stance_foot_is_refused_by_the_recorder() -> None:
+    """The baselines write the pinned-ankle OCP: a heel-rocker MPC is not recorded for them."""
+    rolling = DoubleSupportMpc(ModelConfig().build(), TIGHT,
+                               DoubleSupportSettings(heel_rocker_pitch_deg=10.0))
+    assert rolling.ocp.moving
+    with pytest.raises(ValueError, match='rolling stance foot'):
+        with pb.record_phase_instances(rolling):
+            pass

@@ -163,3 +163,27 @@ def test_quadratic_heel_strike_lands_rolling(impact) -> None:
     toe_w = p.toe_world().copy()
     p.advance(W * 0.2, 0.12)
     assert p.phase == Phase.SINGLE and np.allclose(p.toe_world(), toe_w)
+
+
+@pytest.mark.parametrize('profile', ['smoothstep', 'quadratic'])
+def test_resume_mid_roll_continues_the_same_walk(profile: str) -> None:
+    """``resume`` (the realtime MPC's one-period predictor) mid-roll: the toe where the heel
+    strike put it, so the prediction is the plant's own next state."""
+    def plant() -> DoubleSupportPlant:
+        return DoubleSupportPlant(MODEL, PlantSettings(),
+                                  rocker=heel_rocker(15.0, H, None, profile=profile))
+
+    a, b = plant(), plant()
+    plan = _plan(toe_off_s=0.06)
+    a.reset(plan)
+    for _ in range(7):
+        b.resume(a.x.copy(), plan, a.t_s)
+        if a.phase == Phase.DOUBLE:   # (the toe in front of the trailing ankle, as in walking)
+            assert a.toe[0] > a.ds.model.swing_ankle(a.x[:5])[0]
+            np.testing.assert_allclose(b.toe, a.toe, atol=1e-12)
+            np.testing.assert_allclose(b.toe_flat, a.toe_flat, atol=1e-12)
+        a.advance(W, 0.01)
+        b.advance(W, 0.01)
+        np.testing.assert_allclose(b.x, a.x, atol=1e-10)
+        assert b.phase == a.phase
+    assert a.phase == Phase.SINGLE                 # through the end of the toe contact

@@ -244,7 +244,8 @@ def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strike
         bus.deliver(MPC_TORQUE_COMMAND, _command(tau, k))
     assert node.finished
     # the oracle: the core plant driven by hand, the heel strike given the new step's plan
-    ref = DoubleSupportPlant(ModelConfig().build(), foot=foot)
+    assert node.plant.rocker.active                        # the default foot rolls
+    ref = DoubleSupportPlant(ModelConfig().build(), foot=foot, rocker=node.plant.rocker)
     ref.reset(first)
     phases = []
     for k in range(10):

@@ -277,6 +277,7 @@ def test_node_graph_agrees_with_simulate_phases(ds_run) -> None:
     """The same plans through the ROS-free loop give the same walk (RMS to 1e-2 degrees)."""
     from gait_mocap.playback import double_support_plans, load_schedule
     from gait_model.config import ModelConfig
+    from gait_model.double_support import heel_rocker_from
     from gait_mpc.double_support import (
         DoubleSupportSettings,
         boundary_reference,
@@ -290,8 +291,10 @@ def test_node_graph_agrees_with_simulate_phases(ds_run) -> None:
     p = config.parameters()
     model = config.build()
     kin, _, sch = load_schedule(None, steps=2, thigh_length_m=p.La, shin_length_m=p.Lb)
-    plans = double_support_plans(sch, model,
-                                 foot_geometry(FOOT_PARAMETERS.__getitem__, p.height_m))
+    foot = foot_geometry(FOOT_PARAMETERS.__getitem__, p.height_m)
+    rocker = heel_rocker_from(FOOT_PARAMETERS.__getitem__, p.height_m, foot)
+    assert rocker.active                                      # (the default foot rolls)
+    plans = double_support_plans(sch, model, foot, rocker=rocker)
     run = load_run(ds_run.bag_dir)
     for got, want in zip(run.plans, plans, strict=True):            # what the playback sent
         np.testing.assert_array_equal(got.to_array(), want.to_array())

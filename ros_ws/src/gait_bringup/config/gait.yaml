@@ -27,8 +27,8 @@ mocap_playback:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (docs/speeds.md, session 8)
-      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
+      heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
+      heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
     mpc:
       double_support:
         toe_off_lead_s: 0.06   # the toe-off lead (s): the quadratic roll's window of the landing plans
@@ -62,8 +62,8 @@ mpc:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (docs/speeds.md, session 8)
-      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
+      heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
+      heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -115,7 +115,7 @@ mpc:
         regularisation: 0.0001
         tracking_weight: 3000.0
         tracking_coordinates: psi,alpha1
-        swing_tracking_weight: 1000.0
+        swing_tracking_weight: 300.0   # with the rocker (leave one subject out, docs/speeds.md session 10); 1000 pinned
         swing_fraction: 0.75
         stance_delay: 0.2
         trunk_tracking_weight: 300.0
@@ -149,8 +149,8 @@ plant:
       foot_length_m: 0.0
       toe_reach_fraction: 0.77
       ankle_height_m: 0.0
-      heel_rocker_pitch_deg: 0.0   # experimental: stance foot toe-up at heel strike (deg), rolls flat in double support; 0 = off (docs/speeds.md, session 8)
-      heel_rocker_profile: smoothstep   # the roll: smoothstep (no rate at the strike) or quadratic (lands rolling)
+      heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
+      heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0

@@ -163,14 +163,17 @@ class FootGeometry:
 
 FOOT_PARAMETERS: dict[str, Any] = {
     'model.foot_length_m': 0.0, 'model.toe_reach_fraction': TOE_TIP_REACH_FRACTION,
-    'model.ankle_height_m': 0.0, 'model.heel_rocker_pitch_deg': 0.0,
-    'model.heel_rocker_profile': 'smoothstep',
+    'model.ankle_height_m': 0.0, 'model.heel_rocker_pitch_deg': 10.0,
+    'model.heel_rocker_profile': 'quadratic',
 }
 """The trailing foot of double support (the keys and defaults of
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
 nodes; 0 = from the subject's height), and the stance foot's heel rocker
 (``HEEL_ROCKER_KEY``, deg, 0 = off, and ``HEEL_ROCKER_PROFILE_KEY``; the MPC and the plant
-read them)."""
+read them). The rocker's defaults, 10 deg and ``'quadratic'`` (with the MPC's
+``swing_tracking_weight`` 300), are leave-one-subject-out's choice over a pitch x weight grid of
+the ten shared walks among the pitches that walk the bundled default gait without a failed
+solve (``docs/speeds.md``, session 10)."""
 
 
 def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
@@ -193,10 +196,10 @@ MAX_HEEL_ROCKER_DEG = 60.0
 HEEL_ROCKER_PROFILE_KEY = 'model.heel_rocker_profile'
 """The parameter key of the roll's pitch profile (``HEEL_ROCKER_PROFILES``)."""
 HEEL_ROCKER_PROFILES: tuple[str, ...] = ('smoothstep', 'quadratic')
-"""``theta(s) / theta0``: ``'smoothstep'`` = ``1 - (3 s^2 - 2 s^3)`` (the default: no rate at
-the strike or at foot flat); ``'quadratic'`` = ``(1 - s)^2`` (the foot lands rolling, rate
-``-2 theta0 / T`` at the strike, constant acceleration ``2 theta0 / T^2``, no rate at foot
-flat)."""
+"""``theta(s) / theta0``: ``'smoothstep'`` = ``1 - (3 s^2 - 2 s^3)`` (no rate at the strike or at
+foot flat; ``HeelRocker``'s default); ``'quadratic'`` = ``(1 - s)^2`` (the parameter default,
+``FOOT_PARAMETERS``: the foot lands rolling, rate ``-2 theta0 / T`` at the strike, constant
+acceleration ``2 theta0 / T^2``, no rate at foot flat)."""
 
 
 def check_heel_rocker_profile(value: Any) -> str:
@@ -514,18 +517,24 @@ class DoubleSupportModel:
             ['x', 'w', 'p', 'dp', 'ddp', 'omega'], ['dx'])
 
     # ------------------------------------------------------------------ numpy API
-    def toe_point(self, z: ArrayLike) -> NDArray[np.float64]:
+    def toe_point(self, z: ArrayLike, ground_y_m: float | None = None) -> NDArray[np.float64]:
         """Toe point (m, relative to the stance ankle) of the trailing foot at posture ``z``.
 
         The toe is on the ground line ``y = -ankle height`` (the stance foot flat) at the
         foot length in front of the trailing ankle, so the foot is already pitched when the
-        trailing ankle is above its flat-foot height (the heel has lifted). The ankle's
-        height above the toe is clipped to ``[MIN_LIFT, MAX_LIFT]`` foot lengths (an ankle
-        below the ground line or out of reach of it).
+        trailing ankle is above its flat-foot height (the heel has lifted). The ankle's height
+        above the toe is clipped to ``[MIN_LIFT, MAX_LIFT]`` foot lengths (an ankle below the
+        ground line or out of reach of it: where a phase starts). ``ground_y_m``: a known
+        ground line instead (a foot already on its toe, e.g. while the stance foot rolls,
+        which moves the line relative to its ankle); the lift is then only kept within
+        ``[0, 1]`` foot lengths.
         """
         a2 = self.model.swing_ankle(_vec(z, _NZ, 'z'))
         lf = self.foot.length_m
-        lift = float(np.clip(a2[1] + self.foot.ankle_height_m, MIN_LIFT * lf, MAX_LIFT * lf))
+        if ground_y_m is None:
+            lift = float(np.clip(a2[1] + self.foot.ankle_height_m, MIN_LIFT * lf, MAX_LIFT * lf))
+        else:
+            lift = float(np.clip(a2[1] - float(ground_y_m), 0.0, lf))
         return np.array([a2[0] + math.sqrt(lf**2 - lift**2), a2[1] - lift])
 
     def heel_floor(self, z_start: ArrayLike, toe: ArrayLike) -> float:

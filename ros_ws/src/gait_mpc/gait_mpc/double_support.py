@@ -64,6 +64,7 @@ from gait_contract.records import StepPlan
 from gait_contract.schedule import quantise_plans, step_ticks
 from gait_mocap.steps import captured_boundary_plans
 from gait_model.double_support import (
+    FOOT_PARAMETERS,
     HEEL_ROCKER_KEY,
     HEEL_ROCKER_PROFILE_KEY,
     LANDINGS,
@@ -207,16 +208,19 @@ class DoubleSupportSettings:
     the plant node reads the same key)."""
     ankle_height_m: float = field(default=0.0, metadata=_key('model.ankle_height_m'))
     """Ankle above the ground with the foot flat (m); 0 = from the height."""
-    heel_rocker_pitch_deg: float = field(default=0.0, metadata=_key(HEEL_ROCKER_KEY))
+    heel_rocker_pitch_deg: float = field(default=FOOT_PARAMETERS[HEEL_ROCKER_KEY],
+                                         metadata=_key(HEEL_ROCKER_KEY))
     """The stance foot's pitch at the heel strike (deg, toe up, 0 <= v < 60): in double
     support it rolls on its heel to flat at the end of the toe contact
-    (``gait_model.double_support.HeelRocker``); 0 (the default) = off, the stance ankle
-    pinned at the heel strike. The plant node reads the same key."""
-    heel_rocker_profile: str = field(default='smoothstep',
+    (``gait_model.double_support.HeelRocker``); 0 = off, the stance ankle pinned at the heel
+    strike. Default 10 (``FOOT_PARAMETERS``, with the quadratic profile and
+    ``swing_tracking_weight`` 300: leave one subject out, ``docs/speeds.md`` session 10). The
+    plant node reads the same key."""
+    heel_rocker_profile: str = field(default=FOOT_PARAMETERS[HEEL_ROCKER_PROFILE_KEY],
                                      metadata=_key(HEEL_ROCKER_PROFILE_KEY))
     """The roll's pitch profile (``gait_model.double_support.HEEL_ROCKER_PROFILES``):
-    ``'smoothstep'`` (default, no rate at the strike) or ``'quadratic'`` (the foot lands
-    rolling). The plant node reads the same key."""
+    ``'quadratic'`` (default: the foot lands rolling) or ``'smoothstep'`` (no rate at the
+    strike). The plant node reads the same key."""
     tracking_weight: float = field(
         default=3e3, metadata=_key('mpc.double_support.tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
@@ -227,10 +231,12 @@ class DoubleSupportSettings:
         metadata=_key('mpc.double_support.tracking_coordinates'))
     """Comma-separated names from ``gait_contract.joints.COORDINATES``."""
     swing_tracking_weight: float = field(
-        default=1e3, metadata=_key('mpc.double_support.swing_tracking_weight'))
+        default=300.0, metadata=_key('mpc.double_support.swing_tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the reference on the swing thigh
     ``alpha2`` (overrides ``tracking_weight`` there); 0 = as ``tracking_coordinates``.
-    Default 1e3, with ``swing_fraction`` 0.75 (leave-one-out, ``docs/double_support.md``)."""
+    Default 300, with the heel rocker's 10 deg (leave one subject out over a pitch x weight
+    grid, ``docs/speeds.md`` session 10; 1e3 with the pinned stance ankle and
+    ``swing_fraction`` 0.75: leave-one-out, ``docs/double_support.md``)."""
     swing_fraction: float = field(
         default=0.75, metadata=_key('mpc.double_support.swing_fraction'))
     """``boundary_reference``'s ``swing_fraction`` (0 < f <= 1): the swing thigh's reference
@@ -987,13 +993,25 @@ class DoubleSupportMpc(Presolving):
         strike does (``start_projection`` records the change). Otherwise unchanged.
         """
         x = np.asarray(x_start, dtype=float).reshape(-1)
+        projected = self.start_state(plan, x)
+        if projected is not x:
+            self.start_projection[int(plan.index)] = float(np.max(np.abs(projected - x)))
+        return super().prepare(plan, projected)
+
+    def start_state(self, plan: StepPlan, x_start: NDArray[np.float64]) -> NDArray[np.float64]:
+        """``x_start`` (10,) with its rates consistent with the foot at ``plan``'s start.
+
+        With a roll that starts with a rate the rates projected onto ``G dz = n . p'`` (the
+        plant's heel strike and ``reset`` do the same); else ``x_start`` itself. The realtime
+        node's first command, solved before the plant exists, starts from it.
+        """
+        x = np.asarray(x_start, dtype=float).reshape(-1)
         v0 = self.start_ankle_velocity(plan)
-        if v0 is not None:
-            z = x[:_NZ]
-            dz = self.ds.project_velocity_moving(z, x[_NZ:], self.ds.toe_point(z), -v0)
-            self.start_projection[int(plan.index)] = float(np.max(np.abs(dz - x[_NZ:])))
-            x = np.concatenate([z, dz])
-        return super().prepare(plan, x)
+        if v0 is None:
+            return x
+        z = x[:_NZ]
+        dz = self.ds.project_velocity_moving(z, x[_NZ:], self.ds.toe_point(z), -v0)
+        return np.concatenate([z, dz])
 
     def start_ankle_velocity(self, plan: StepPlan) -> NDArray[np.float64] | None:
         """The stance ankle's ``b'`` (2,) at ``plan``'s start, ``None`` when at rest."""

@@ -343,6 +343,8 @@ class MpcNode:
         """Realtime: the command of the first tick, from the step's planned start state."""
         k = tick(plan.t_start_s, self.rate_hz)
         x = np.concatenate([plan.z0, plan.dz0])
+        if isinstance(self.mpc, DoubleSupportMpc):   # (a rolling foot: as the plant starts)
+            x = self.mpc.start_state(plan, x)
         self._solve_and_publish(k, x, plan, before_start=True)
 
     @property

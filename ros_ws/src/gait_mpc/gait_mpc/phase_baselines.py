@@ -355,11 +355,15 @@ def record_phase_instances(mpc: DoubleSupportMpc) -> Iterator[PhaseInstanceRecor
     of microseconds per call, after the solver returned: time a run without recording.
 
     Raises:
-        ValueError: ``mpc`` does not solve its NLP with IPOPT (``sqp_rti``).
+        ValueError: ``mpc`` does not solve its NLP with IPOPT (``sqp_rti``), or its stance
+            foot rolls (a heel rocker: the baselines write the pinned-ankle OCP only).
     """
     ocp = mpc.ocp
     if ocp.settings.solver != 'ipopt':
         raise ValueError(f'a PhaseOcp solved by {ocp.settings.solver!r}: expected ipopt')
+    if ocp.moving:
+        raise ValueError('a PhaseOcp with a rolling stance foot (heel rocker): the baselines '
+                         'formulate the pinned stance ankle only')
     saved = {name: getattr(ocp, name) for name in SOLVERS}
     rec = PhaseInstanceRecorder(mpc)
     wrapped: dict[int, _RecordingSolver] = {}

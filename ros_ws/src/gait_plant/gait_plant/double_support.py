@@ -339,11 +339,17 @@ class DoubleSupportPlant(Plant):
         """Take over the state ``x`` at ``t_s`` inside ``plan`` (e.g. to predict from it).
 
         Double support until the plan's toe off (with the lead), the toe where the trailing
-        foot's toe is in that posture.
+        foot's toe is in that posture: on the ground line, which a rolling stance foot moves
+        relative to its ankle (``b_y(t_start) - b_y(t_s)`` above the flat-foot line, the
+        heel strike's toe height, as ``reset`` and the heel strike put it).
         """
         self.set_state(x, plan.stance, t_s)
-        self.toe = self.ds.toe_point(self.x[:_NZ])
         b = self._start_roll(plan)
+        ground = -self.ds.foot.ankle_height_m
+        if self.rocker.active:
+            b0 = self.roll_offset(float(plan.t_start_s))[0][0]
+            ground += float(b0[1] - b[1])
+        self.toe = self.ds.toe_point(self.x[:_NZ], ground)
         self.toe_flat = self.toe + b
         self.ankle_flat = self.stance_ankle - b
         self.phase = Phase.DOUBLE

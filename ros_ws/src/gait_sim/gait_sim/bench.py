@@ -501,8 +501,12 @@ def _phase_run(trial: Path | None, config: BenchConfig) -> _PhaseRun:
     """Both double-support closed loops of ``trial``, built as ``gait-sim run`` builds them.
 
     The boundary-state reference and the landing-consistent plans of the MPC node's default
-    (``double_support.reference: fd``), the double-support settings from ``config.mpc``.
+    (``double_support.reference: fd``), the double-support settings from ``config.mpc`` with
+    the stance ankle pinned (heel rocker off): the do-mpc and plain CasADi baselines write
+    the pinned OCP only (``gait_mpc.phase_baselines``), so every solver here solves that one.
     """
+    import dataclasses
+
     from gait_mocap.playback import load_schedule
     from gait_model.config import ModelConfig
     from gait_mpc.double_support import (
@@ -520,7 +524,8 @@ def _phase_run(trial: Path | None, config: BenchConfig) -> _PhaseRun:
     model = model_config.build()
     _, _, schedule = load_schedule('' if trial is None else str(trial), steps=config.steps,
                                    thigh_length_m=params.La, shin_length_m=params.Lb)
-    dss = DoubleSupportSettings.from_mapping(dict(config.mpc))
+    dss = dataclasses.replace(DoubleSupportSettings.from_mapping(dict(config.mpc)),
+                              heel_rocker_pitch_deg=0.0)
     reference = boundary_reference(
         captured_boundary_plans(schedule.plans, schedule.fd_stance_rates),
         swing_fraction=dss.swing_fraction, stance_delay=dss.stance_delay)
