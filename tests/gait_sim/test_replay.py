@@ -221,12 +221,18 @@ def test_replay_process_stops_on_sigint(bag) -> None:
             "m.VERBS.setdefault('replay', ('gait_sim.cli.replay', 'replay')); "
             'sys.exit(m.main(sys.argv[1:]))')
     proc = subprocess.Popen(
-        [sys.executable, '-c', code, 'replay', str(bag), '--live', '--port', '0',
-         '--rate', '0.01'], stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        [sys.executable, '-X', 'faulthandler', '-c', code, 'replay', str(bag), '--live',
+         '--port', '0', '--rate', '0.01'],
+        stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
     try:
         assert 'serving' in proc.stdout.readline()
         proc.send_signal(signal.SIGINT)
-        _, err = proc.communicate(timeout=20)
+        try:
+            _, err = proc.communicate(timeout=20)
+        except subprocess.TimeoutExpired:   # (seen rarely in full runs: keep the evidence)
+            proc.send_signal(signal.SIGABRT)   # faulthandler: every thread's stack on stderr
+            _, err = proc.communicate(timeout=10)
+            pytest.fail(f'replay still running 20 s after SIGINT; its stacks:\n{err}')
     finally:
         proc.kill()
     assert proc.returncode == 130, err
