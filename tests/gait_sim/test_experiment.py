@@ -74,6 +74,7 @@ def test_run_set_is_the_parameter_file_override_and_wins_over_it(tmp_path: Path)
     ('steps=3', '--steps'),
     ('mpc.mpc.no_such_key=1', 'no_such_key'),
     ('mpc.mpc.knots=many', 'mpc.mpc.knots'),
+    ('mpc.mpc.knots=[1', 'not a YAML value'),
 ])
 def test_run_set_refuses_bad_items_in_one_line(tmp_path: Path, item: str, needle: str,
                                                capsys: pytest.CaptureFixture[str]) -> None:

@@ -240,7 +240,11 @@ def parse_settings(items: Sequence[str], source: str = '--set') -> Setting:
             raise GaitInputError(f'{source} {item!r}: expected KEY=VALUE')
         if key in tree:
             raise GaitInputError(f'{source} {key}: given twice')
-        tree[key] = [yaml.safe_load(text)]
+        try:
+            tree[key] = [yaml.safe_load(text)]
+        except yaml.YAMLError as err:
+            problem = str(err).splitlines()[0]
+            raise GaitInputError(f'{source} {key}: not a YAML value ({problem})') from None
     (setting,) = parse_grid(tree, source=source).settings()
     return setting
 
