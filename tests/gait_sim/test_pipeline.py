@@ -337,6 +337,9 @@ def test_bad_phases_is_one_line_and_exit_2(tmp_path) -> None:
     ({'phases': 'double-support',
       'overrides': {'mocap_playback': {'model.toe_reach_fraction': 0.5}}},
      'disagree on model.toe_reach_fraction'),
+    ({'phases': 'double-support',
+      'overrides': {'plant': {'model.heel_rocker_max_rate_deg_s': 300.0}}},
+     'disagree on model.heel_rocker_max_rate_deg_s'),
 ])
 def test_inconsistent_phase_settings_are_refused_before_running(tmp_path, req, needle) -> None:
     from gait_contract.errors import GaitInputError

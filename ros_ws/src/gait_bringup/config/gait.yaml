@@ -29,6 +29,7 @@ mocap_playback:
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
       heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
+      heel_rocker_max_rate_deg_s: 0.0   # experimental (docs/speeds.md, session 11): the roll's largest pitch rate (deg/s), a shorter double support lands flatter; 0 = no limit
     mpc:
       double_support:
         toe_off_lead_s: 0.06   # the toe-off lead (s): the quadratic roll's window of the landing plans
@@ -64,6 +65,7 @@ mpc:
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
       heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
+      heel_rocker_max_rate_deg_s: 0.0   # experimental (docs/speeds.md, session 11): the roll's largest pitch rate (deg/s), a shorter double support lands flatter; 0 = no limit
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -151,6 +153,7 @@ plant:
       ankle_height_m: 0.0
       heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
       heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
+      heel_rocker_max_rate_deg_s: 0.0   # experimental (docs/speeds.md, session 11): the roll's largest pitch rate (deg/s), a shorter double support lands flatter; 0 = no limit
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0

@@ -65,6 +65,7 @@ __all__ = [
     'HEEL_ROCKER_KEY',
     'HEEL_ROCKER_PROFILES',
     'HEEL_ROCKER_PROFILE_KEY',
+    'HEEL_ROCKER_RATE_KEY',
     'HEEL_STRIKE_MODES',
     'LANDINGS',
     'MAX_LIFT',
@@ -77,6 +78,7 @@ __all__ = [
     'HeelRocker',
     'HeelStrike',
     'build_double_support',
+    'check_heel_rocker_rate',
     'contact_impact',
     'foot_geometry',
     'heel_rocker',
@@ -164,7 +166,7 @@ class FootGeometry:
 FOOT_PARAMETERS: dict[str, Any] = {
     'model.foot_length_m': 0.0, 'model.toe_reach_fraction': TOE_TIP_REACH_FRACTION,
     'model.ankle_height_m': 0.0, 'model.heel_rocker_pitch_deg': 10.0,
-    'model.heel_rocker_profile': 'quadratic',
+    'model.heel_rocker_profile': 'quadratic', 'model.heel_rocker_max_rate_deg_s': 0.0,
 }
 """The trailing foot of double support (the keys and defaults of
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
@@ -195,6 +197,9 @@ MAX_HEEL_ROCKER_DEG = 60.0
 """The pitch at the heel strike must be below this (deg)."""
 HEEL_ROCKER_PROFILE_KEY = 'model.heel_rocker_profile'
 """The parameter key of the roll's pitch profile (``HEEL_ROCKER_PROFILES``)."""
+HEEL_ROCKER_RATE_KEY = 'model.heel_rocker_max_rate_deg_s'
+"""The parameter key of the roll's largest pitch rate (deg/s; 0 = no limit): a roll shorter
+than the pitch allows starts from a smaller pitch (``HeelRocker.max_rate_rad_s``)."""
 HEEL_ROCKER_PROFILES: tuple[str, ...] = ('smoothstep', 'quadratic')
 """``theta(s) / theta0``: ``'smoothstep'`` = ``1 - (3 s^2 - 2 s^3)`` (no rate at the strike or at
 foot flat; ``HeelRocker``'s default); ``'quadratic'`` = ``(1 - s)^2`` (the parameter default,
@@ -212,6 +217,21 @@ def check_heel_rocker_profile(value: Any) -> str:
         raise ConfigError(HEEL_ROCKER_PROFILE_KEY, value, 'one of ' + ', '.join(
             HEEL_ROCKER_PROFILES))
     return value
+
+
+def check_heel_rocker_rate(value: Any) -> float:
+    """``model.heel_rocker_max_rate_deg_s`` checked: finite and ``>= 0`` (deg/s, 0 = no limit).
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(HEEL_ROCKER_RATE_KEY, value, 'a number >= 0 (deg/s)') from None
+    if not (math.isfinite(v) and v >= 0.0):
+        raise ConfigError(HEEL_ROCKER_RATE_KEY, value, 'a number >= 0 (deg/s)')
+    return v
 
 
 def check_heel_rocker_pitch(value: Any) -> float:
@@ -244,17 +264,24 @@ class HeelRocker:
     ankle's offset from its final (flat) position is ``b(t) = R(theta(t)) r0 - r0``; ``b = 0``
     once flat (single support is the pinned model).
 
+    With ``max_rate_rad_s > 0`` a roll of duration ``T`` starts from ``min(pitch_rad,
+    max_rate_rad_s T / k)``, ``k`` = 2 (quadratic) or 1.5 (smoothstep): the largest pitch
+    rate of the roll is then at most ``max_rate_rad_s``, so a short double support lands
+    flatter instead of slapping the foot down faster.
+
     Attributes:
         pitch_rad: ``theta0`` (rad), 0 = off (the pinned stance ankle).
         heel_back_m: the ankle in front of the heel point (m), ``0.23 * 0.152 H``.
         ankle_height_m: the ankle above the heel point (m), the foot's ankle height.
         profile: one of ``HEEL_ROCKER_PROFILES`` (default ``'smoothstep'``).
+        max_rate_rad_s: the roll's largest pitch rate (rad/s), 0 = no limit (default).
     """
 
     pitch_rad: float = 0.0
     heel_back_m: float = 0.0
     ankle_height_m: float = 0.0
     profile: str = 'smoothstep'
+    max_rate_rad_s: float = 0.0
 
     def __post_init__(self) -> None:
         check_heel_rocker_profile(self.profile)
@@ -269,6 +296,16 @@ class HeelRocker:
         """Ankle relative to the heel point with the foot flat (m)."""
         return np.array([self.heel_back_m, self.ankle_height_m])
 
+    def initial_pitch(self, duration_s: float) -> float:
+        """``theta0`` (rad) of a roll lasting ``duration_s`` (s).
+
+        ``pitch_rad``, or less when ``max_rate_rad_s`` limits the roll's peak rate.
+        """
+        if self.max_rate_rad_s <= 0.0:
+            return self.pitch_rad
+        k = 2.0 if self.profile == 'quadratic' else 1.5   # peak rate = k theta0 / T
+        return min(self.pitch_rad, self.max_rate_rad_s * max(float(duration_s), 0.0) / k)
+
     def pitch(self, t: ArrayLike, t_start: float, t_flat: float
               ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
         """``theta, dtheta/dt, d2theta/dt2`` (rad, rad/s, rad/s^2) at times ``t`` (s)."""
@@ -282,7 +319,7 @@ class HeelRocker:
         # ``t``, i.e. from the right: -6 theta0 / T^2 at ``t_start``, 0 at ``t_flat``)
         inside = (s >= 0.0) & (s < 1.0)
         s = np.clip(s, 0.0, 1.0)
-        th0 = self.pitch_rad
+        th0 = self.initial_pitch(T)
         if self.profile == 'quadratic':
             # (the rate from the right at ``t_start``: -2 theta0 / T; before it the foot is
             # at theta0 without rate)
@@ -316,22 +353,24 @@ class HeelRocker:
 
 
 def heel_rocker(pitch_deg: float, height_m: float, foot: FootGeometry | None = None,
-                profile: str = 'smoothstep') -> HeelRocker:
+                profile: str = 'smoothstep', max_rate_deg_s: float = 0.0) -> HeelRocker:
     """The heel rocker of a subject of ``height_m`` (m) with ``pitch_deg`` at heel strike.
 
     Heel point ``0.23 * 0.152 H`` behind and the ankle height (``foot.ankle_height_m``,
-    default ``0.039 H``) below the ankle.
+    default ``0.039 H``) below the ankle; the roll's pitch rate at most ``max_rate_deg_s``
+    (deg/s, 0 = no limit).
 
     Raises:
-        ConfigError: ``pitch_deg`` not in ``[0, 60)``, or ``profile`` not one of
-            ``HEEL_ROCKER_PROFILES``.
+        ConfigError: ``pitch_deg`` not in ``[0, 60)``, ``profile`` not one of
+            ``HEEL_ROCKER_PROFILES``, or ``max_rate_deg_s`` negative or not finite.
     """
     deg = check_heel_rocker_pitch(pitch_deg)
     prof = check_heel_rocker_profile(profile)
+    rate = math.radians(check_heel_rocker_rate(max_rate_deg_s))
     h = float(height_m)
     ha = foot.ankle_height_m if foot is not None else _ANKLE_HEIGHT_FRACTION * h
     return HeelRocker(math.radians(deg), HEEL_BACK_FRACTION * _FOOT_LENGTH_FRACTION * h, ha,
-                      prof)
+                      prof, rate)
 
 
 def heel_rocker_from(get: Callable[[str], Any], height_m: float,
@@ -344,7 +383,8 @@ def heel_rocker_from(get: Callable[[str], Any], height_m: float,
     Raises:
         ConfigError: a pitch or profile ``heel_rocker`` refuses.
     """
-    return heel_rocker(get(HEEL_ROCKER_KEY), height_m, foot, get(HEEL_ROCKER_PROFILE_KEY))
+    return heel_rocker(get(HEEL_ROCKER_KEY), height_m, foot, get(HEEL_ROCKER_PROFILE_KEY),
+                       get(HEEL_ROCKER_RATE_KEY))
 
 
 @dataclass(frozen=True)

@@ -67,6 +67,7 @@ from gait_model.double_support import (
     FOOT_PARAMETERS,
     HEEL_ROCKER_KEY,
     HEEL_ROCKER_PROFILE_KEY,
+    HEEL_ROCKER_RATE_KEY,
     LANDINGS,
     TOE_OFF_LEAD_S,
     TOE_TIP_REACH_FRACTION,
@@ -76,6 +77,7 @@ from gait_model.double_support import (
     build_double_support,
     check_heel_rocker_pitch,
     check_heel_rocker_profile,
+    check_heel_rocker_rate,
     heel_rocker,
     landing_plans,
 )
@@ -221,6 +223,12 @@ class DoubleSupportSettings:
     """The roll's pitch profile (``gait_model.double_support.HEEL_ROCKER_PROFILES``):
     ``'quadratic'`` (default: the foot lands rolling) or ``'smoothstep'`` (no rate at the
     strike). The plant node reads the same key."""
+    heel_rocker_max_rate_deg_s: float = field(
+        default=FOOT_PARAMETERS[HEEL_ROCKER_RATE_KEY], metadata=_key(HEEL_ROCKER_RATE_KEY))
+    """The roll's largest pitch rate (deg/s, >= 0; 0 = no limit, the default): a double
+    support too short for ``heel_rocker_pitch_deg`` at that rate lands flatter
+    (``gait_model.double_support.HeelRocker.max_rate_rad_s``; experimental,
+    ``docs/speeds.md`` session 11). The plant node reads the same key."""
     tracking_weight: float = field(
         default=3e3, metadata=_key('mpc.double_support.tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
@@ -312,6 +320,7 @@ class DoubleSupportSettings:
         key = {f.name: f.metadata['key'] for f in dataclasses.fields(self)}
         check_heel_rocker_pitch(self.heel_rocker_pitch_deg)
         check_heel_rocker_profile(self.heel_rocker_profile)
+        check_heel_rocker_rate(self.heel_rocker_max_rate_deg_s)
         if isinstance(self.rti_max_steps, bool) or not (
                 isinstance(self.rti_max_steps, int) and self.rti_max_steps >= 1):
             raise ConfigError(key['rti_max_steps'], self.rti_max_steps, 'an integer >= 1')
@@ -370,7 +379,7 @@ class DoubleSupportSettings:
     def rocker(self, height_m: float, foot: FootGeometry | None = None) -> HeelRocker:
         """The stance foot's heel rocker of a subject of ``height_m`` (m)."""
         return heel_rocker(self.heel_rocker_pitch_deg, height_m, foot or self.foot(height_m),
-                           self.heel_rocker_profile)
+                           self.heel_rocker_profile, self.heel_rocker_max_rate_deg_s)
 
     def foot(self, height_m: float) -> FootGeometry:
         """The foot of a subject of ``height_m`` (m) with these overrides."""
