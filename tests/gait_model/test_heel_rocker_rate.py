@@ -13,6 +13,7 @@ from gait_model.double_support import (
     FOOT_PARAMETERS,
     HEEL_ROCKER_KEY,
     HEEL_ROCKER_RATE_KEY,
+    HeelRocker,
     check_heel_rocker_rate,
     heel_rocker,
     heel_rocker_from,
@@ -68,6 +69,9 @@ def test_the_rate_is_read_from_the_parameters_and_checked() -> None:
             check_heel_rocker_rate(bad)
         with pytest.raises(ConfigError, match='heel_rocker_max_rate_deg_s'):
             heel_rocker(10.0, H, max_rate_deg_s=bad)
+    for bad in (-0.1, float('nan'), float('inf')):
+        with pytest.raises(ConfigError, match='heel_rocker_max_rate_deg_s'):
+            HeelRocker(0.2, 0.06, 0.07, 'quadratic', bad)
 
 
 def test_the_nodes_share_the_rate() -> None:

@@ -171,11 +171,12 @@ FOOT_PARAMETERS: dict[str, Any] = {
 """The trailing foot of double support (the keys and defaults of
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
 nodes; 0 = from the subject's height), and the stance foot's heel rocker
-(``HEEL_ROCKER_KEY``, deg, 0 = off, and ``HEEL_ROCKER_PROFILE_KEY``; the MPC and the plant
-read them). The rocker's defaults, 10 deg and ``'quadratic'`` (with the MPC's
-``swing_tracking_weight`` 300), are leave-one-subject-out's choice over a pitch x weight grid of
-the ten shared walks among the pitches that walk the bundled default gait without a failed
-solve (``docs/speeds.md``, session 10)."""
+(``HEEL_ROCKER_KEY``, deg, 0 = off, ``HEEL_ROCKER_PROFILE_KEY`` and the experimental
+``HEEL_ROCKER_RATE_KEY``, deg/s, 0 = no limit; the MPC and the plant read them). The
+rocker's defaults, 10 deg and ``'quadratic'`` (with the MPC's ``swing_tracking_weight`` 300),
+are leave-one-subject-out's choice over a pitch x weight grid of the ten shared walks among
+the pitches that walk the bundled default gait without a failed solve (``docs/speeds.md``,
+session 10); no rate limit (session 11)."""
 
 
 def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
@@ -285,6 +286,9 @@ class HeelRocker:
 
     def __post_init__(self) -> None:
         check_heel_rocker_profile(self.profile)
+        if not (math.isfinite(self.max_rate_rad_s) and self.max_rate_rad_s >= 0.0):
+            raise ConfigError(HEEL_ROCKER_RATE_KEY, self.max_rate_rad_s,
+                              'a number >= 0 (rad/s here)')
 
     @property
     def active(self) -> bool:
@@ -381,7 +385,7 @@ def heel_rocker_from(get: Callable[[str], Any], height_m: float,
     playback and plant nodes share, as ``foot_geometry`` for the foot).
 
     Raises:
-        ConfigError: a pitch or profile ``heel_rocker`` refuses.
+        ConfigError: a pitch, profile or rate ``heel_rocker`` refuses.
     """
     return heel_rocker(get(HEEL_ROCKER_KEY), height_m, foot, get(HEEL_ROCKER_PROFILE_KEY),
                        get(HEEL_ROCKER_RATE_KEY))
