@@ -220,19 +220,25 @@ def check_heel_rocker_profile(value: Any) -> str:
     return value
 
 
+def _finite_number(key: str, value: Any, ok: Callable[[float], bool], expected: str) -> float:
+    """``float(value)`` if it is finite and ``ok``; else ``ConfigError(key, value, expected)``."""
+    try:
+        v = float(value)
+    except (TypeError, ValueError):
+        raise ConfigError(key, value, expected) from None
+    if not (math.isfinite(v) and ok(v)):
+        raise ConfigError(key, value, expected)
+    return v
+
+
 def check_heel_rocker_rate(value: Any) -> float:
     """``model.heel_rocker_max_rate_deg_s`` checked: finite and ``>= 0`` (deg/s, 0 = no limit).
 
     Raises:
         ConfigError: otherwise.
     """
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(HEEL_ROCKER_RATE_KEY, value, 'a number >= 0 (deg/s)') from None
-    if not (math.isfinite(v) and v >= 0.0):
-        raise ConfigError(HEEL_ROCKER_RATE_KEY, value, 'a number >= 0 (deg/s)')
-    return v
+    return _finite_number(HEEL_ROCKER_RATE_KEY, value, lambda v: v >= 0.0,
+                          'a number >= 0 (deg/s)')
 
 
 def check_heel_rocker_pitch(value: Any) -> float:
@@ -241,13 +247,8 @@ def check_heel_rocker_pitch(value: Any) -> float:
     Raises:
         ConfigError: otherwise.
     """
-    try:
-        v = float(value)
-    except (TypeError, ValueError):
-        raise ConfigError(HEEL_ROCKER_KEY, value, 'a number in [0, 60) (deg)') from None
-    if not (math.isfinite(v) and 0.0 <= v < MAX_HEEL_ROCKER_DEG):
-        raise ConfigError(HEEL_ROCKER_KEY, value, 'a number in [0, 60) (deg)')
-    return v
+    return _finite_number(HEEL_ROCKER_KEY, value, lambda v: 0.0 <= v < MAX_HEEL_ROCKER_DEG,
+                          'a number in [0, 60) (deg)')
 
 
 @dataclass(frozen=True)
