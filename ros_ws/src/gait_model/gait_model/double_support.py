@@ -287,9 +287,8 @@ class HeelRocker:
 
     def __post_init__(self) -> None:
         check_heel_rocker_profile(self.profile)
-        if not (math.isfinite(self.max_rate_rad_s) and self.max_rate_rad_s >= 0.0):
-            raise ConfigError(HEEL_ROCKER_RATE_KEY, self.max_rate_rad_s,
-                              'a number >= 0 (rad/s here)')
+        _finite_number(HEEL_ROCKER_RATE_KEY, self.max_rate_rad_s, lambda v: v >= 0.0,
+                       'a number >= 0 (rad/s here)')
 
     @property
     def active(self) -> bool:
