@@ -402,6 +402,18 @@ def test_warm_active_set_gives_the_qp_solvers_step(ipopt_instance, monkeypatch) 
     fixed = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
     assert rti.qp_calls == calls
     np.testing.assert_allclose(fixed.x, qp.x, atol=1e-5)
+    # a guess that holds a row at a bound it does not have (a one-sided row at its open
+    # side, as after a time-dependent row changes) is released, not handed to DAQP
+    lo, hi = args['lbg'][rti.rows], args['ubg'][rti.rows]
+    open_upper = np.flatnonzero((active == 0) & np.isfinite(lo) & ~np.isfinite(hi))
+    open_lower = np.flatnonzero((active == 0) & ~np.isfinite(lo) & np.isfinite(hi))
+    assert open_upper.size + open_lower.size >= 1
+    rti._active[:] = active
+    rti._active[open_upper[:1]] = 1
+    rti._active[open_lower[:1]] = -1
+    released = rti.solve(u0, args['p'], args['lbg'], args['ubg'], max_steps=1, tol=-1.0)
+    assert rti.qp_calls == calls
+    np.testing.assert_allclose(released.x, qp.x, atol=1e-5)
     # without corrections it is detected and handed to the QP solver
     monkeypatch.setattr(rti_module, 'ACTIVE_SET_CORRECTIONS', 0)
     rti._active[:] = active

@@ -64,7 +64,7 @@ BACKTRACK: tuple[float, ...] = (0.5, 0.25, 0.125, 0.0625)
 
 _ACTIVE_TOL = 1e-9
 """Multipliers above this are active rows; the warm step's feasibility tolerance."""
-ACTIVE_SET_CORRECTIONS = 3
+ACTIVE_SET_CORRECTIONS = 10
 """How many times ``RtiSolver._warm_step`` corrects a wrong guess of the active set (adds the
 violated rows, drops the rows whose multiplier has the wrong sign) before it hands the QP to
 the QP solver; 0 = the last active set or the QP solver."""
@@ -245,6 +245,9 @@ class RtiSolver:
             return None
         y, _ = dtrtrs(L, -grad, lower=1)   # L y = -grad
         active = self._active.copy()
+        # a row held at a bound this step does not have (a time-dependent row that is
+        # one-sided or free now) cannot be active: released, not a reason to give up
+        active[((active < 0) & ~np.isfinite(lo)) | ((active > 0) & ~np.isfinite(hi))] = 0
         for _ in range(1 + ACTIVE_SET_CORRECTIONS):
             held = equality | (active != 0)
             value = np.where(equality | (active < 0), lo, hi)[held]
