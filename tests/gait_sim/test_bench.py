@@ -5,6 +5,7 @@ from __future__ import annotations
 import json
 import math
 
+import numpy as np
 import pytest
 
 from gait_sim import bench
@@ -39,6 +40,19 @@ def test_quick_bench_has_the_required_keys(quick):
     mach = result['machine']
     assert mach['cores'] >= 1 and mach['python'] and mach['casadi'] and mach['cpu_model']
     assert 'OPENBLAS_NUM_THREADS' in mach['env']
+    for probe in (mach['speed_probe'], result['speed_probe_end']):
+        assert probe['samples'] >= 5
+        assert 0 < probe['min'] <= probe['p10'] <= probe['p50'] <= probe['p90'] <= probe['max']
+        assert probe['slowdown_p50'] == pytest.approx(probe['p50'] / probe['min'])
+
+
+def test_speed_probe_times_the_same_work_each_sample():
+    a = np.eye(60)
+    # the work is deterministic (the probe's spread is the machine's, not the work's)
+    assert bench._probe_work(a) == bench._probe_work(a) == pytest.approx(
+        sum(i * 0.5 for i in range(3000)) + 20.0)
+    probe = bench.speed_probe(0.05)
+    assert probe['samples'] >= 5 and probe['slowdown_p50'] >= 1.0
 
 
 def test_quick_bench_values_are_sane(quick):

@@ -26,7 +26,10 @@
    (tolerance 1e-8): solve times and the RMS of the angle difference.
 
 Times are wall-clock (``time.perf_counter``) on whatever else the machine runs: the JSON
-records the load average before and after. Nothing here is used by tests for timing.
+records the load average before and after, and a speed probe (``speed_probe``: one fixed
+piece of work timed for a few seconds) at the start and the end, since a shared virtual
+machine's speed varies by up to two times from one second to the next with nothing else
+running. Nothing here is used by tests for timing.
 """
 
 from __future__ import annotations
@@ -48,6 +51,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gait_contract.errors import GaitInputError
 from gait_contract.threads import blas_threads, limit_blas_threads
@@ -176,6 +180,44 @@ def machine_info() -> dict[str, Any]:
         'blas_threads': blas_threads(),   # after limit_blas_threads (gait_contract.threads)
         'load_average': list(os.getloadavg()) if hasattr(os, 'getloadavg') else None,
     }
+
+
+PROBE_SECONDS = 3.0
+"""How long ``speed_probe`` samples the machine at the start and the end of a bench."""
+
+
+def _probe_work(a: NDArray[np.float64]) -> float:
+    """A fixed piece of work like a control tick's: a Python loop and small matrix products."""
+    s = 0.0
+    for i in range(3000):
+        s += i * 0.5
+    for _ in range(20):
+        s += float((a @ a)[0, 0])
+    return s
+
+
+def speed_probe(seconds: float = PROBE_SECONDS) -> dict[str, float | int]:
+    """Time one fixed piece of work repeatedly for ``seconds`` (s): this machine's speed now.
+
+    On a shared virtual machine the same work takes up to twice as long from one moment to
+    the next (measured: p50 1.7 times the fastest sample with nothing else running), and a
+    two-step walk lasts only 0.1-0.4 s of wall time: its real-time factor samples that
+    spread. ``slowdown_p50`` (p50 / min) says how far below its best the machine ran.
+    Returns ms: ``min``, ``p10``, ``p50``, ``p90``, ``max``, ``samples``, ``slowdown_p50``.
+    """
+    a = np.random.default_rng(0).standard_normal((60, 60)) / 60.0
+    times: list[float] = []
+    end = time.perf_counter() + seconds
+    while time.perf_counter() < end or len(times) < 5:
+        t0 = time.perf_counter()
+        _probe_work(a)
+        times.append(time.perf_counter() - t0)
+        time.sleep(0.005)   # (samples spread over the interval, not one burst)
+    ms = 1e3 * np.asarray(times)
+    lo = float(ms.min())
+    return {'min': lo, 'p10': float(np.percentile(ms, 10)), 'p50': float(np.median(ms)),
+            'p90': float(np.percentile(ms, 90)), 'max': float(ms.max()),
+            'samples': int(ms.size), 'slowdown_p50': float(np.median(ms)) / lo}
 
 
 # --------------------------------------------------------------------------- trials
@@ -744,6 +786,8 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
     try:
         with bar.stage('machine'):
             result['machine'] = machine_info()
+            result['machine']['speed_probe'] = speed_probe(
+                PROBE_SECONDS / 10 if config.quick else PROBE_SECONDS)
             settings = _settings(config)
             result['configuration'] = {
                 'mpc': {k: getattr(settings, k) for k in
@@ -825,8 +869,11 @@ def run_bench(config: BenchConfig = BenchConfig(), *, progress: bool = True,
         bar.close()
     result['notes'] = notes + [
         'times are wall-clock on a shared machine: see machine.load_average (start) and '
-        'load_average_end']
+        'load_average_end, and machine.speed_probe and speed_probe_end (one fixed piece of '
+        'work timed over a few seconds; slowdown_p50 = its p50 over its fastest)']
     result['load_average_end'] = list(os.getloadavg()) if hasattr(os, 'getloadavg') else None
+    result['speed_probe_end'] = speed_probe(PROBE_SECONDS / 10 if config.quick
+                                            else PROBE_SECONDS)
     result['wall_s'] = time.perf_counter() - t_start
     if out is not None:
         out.parent.mkdir(parents=True, exist_ok=True)
@@ -936,6 +983,13 @@ def _g(v: Any) -> str:
     return '-' if not math.isfinite(x) else f'{x:.2g}'
 
 
+def _probe(probe: Mapping[str, Any] | None) -> str:
+    if not probe:
+        return 'speed probe -'
+    return (f'speed probe p50 {_f(probe.get("p50"))} ms = {_f(probe.get("slowdown_p50"))} x '
+            f'its fastest')
+
+
 def format_table(result: Mapping[str, Any]) -> str:
     """A short plain-text summary of a bench result (ms, N·m)."""
     mach = result.get('machine', {})
@@ -944,6 +998,8 @@ def format_table(result: Mapping[str, Any]) -> str:
              f'{mach.get("python")}, casadi {mach.get("casadi")}, ipopt {mach.get("ipopt")}, '
              f'do-mpc {mach.get("do_mpc")}; load {_load(mach.get("load_average"))} -> '
              f'{_load(result.get("load_average_end"))}',
+             f'{_probe(mach.get("speed_probe"))} (start) -> '
+             f'{_probe(result.get("speed_probe_end"))} (end)',
              f'MPC solve ms (100 Hz, pipeline, {result.get("mpc_solves")} solves): p50 '
              f'{_f(s.get("p50"))}  p99 {_f(s.get("p99"))}  max {_f(s.get("max"))} (CPU p50 '
              f'{_f(result.get("mpc_cpu_ms", {}).get("p50"))}); real-time factor '
