@@ -119,6 +119,24 @@ def test_replay_paces_log_time_to_wall_time_times_rate(bag) -> None:
     assert stats.wall_s == pytest.approx(stats.bag_span_s / 4.0)
 
 
+def test_a_slow_replay_sleeps_in_slices_so_ctrl_c_takes_effect(bag) -> None:
+    # (a SIGINT that a server thread receives interrupts no sleep of the main thread: the
+    # KeyboardInterrupt is raised when the sleep returns, so no sleep may be long)
+    from gait_sim.live import SLEEP_SLICE_S
+
+    wall = [0.0]
+    sleeps: list[float] = []
+
+    def sleep(s: float) -> None:
+        sleeps.append(s)
+        wall[0] += s
+
+    with LiveServer('127.0.0.1', 0, topics=()) as live:
+        stats = replay_bag(bag, live, rate=0.01, clock=lambda: wall[0], sleep=sleep)
+    assert stats.wall_s == pytest.approx(stats.bag_span_s / 0.01)   # still paced exactly
+    assert stats.wall_s > 10 * SLEEP_SLICE_S and max(sleeps) <= SLEEP_SLICE_S
+
+
 def test_replay_rejects_a_bad_rate(bag) -> None:
     with LiveServer('127.0.0.1', 0, topics=()) as live:
         for rate in (0.0, -1.0, float('nan'), float('inf')):
@@ -217,7 +235,11 @@ def test_replay_process_stops_on_sigint(bag) -> None:
     import subprocess
     import sys
 
-    code = ('import sys; from gait_sim.cli import main as m; '
+    # Ctrl-C in a terminal: SIGINT with Python's handler. A process started from a shell's
+    # background job inherits SIGINT ignored and Python then installs no handler (POSIX);
+    # the test must not depend on how pytest itself was started.
+    code = ('import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); '
+            'from gait_sim.cli import main as m; '
             "m.VERBS.setdefault('replay', ('gait_sim.cli.replay', 'replay')); "
             'sys.exit(m.main(sys.argv[1:]))')
     proc = subprocess.Popen(

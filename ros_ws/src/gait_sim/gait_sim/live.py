@@ -457,6 +457,10 @@ def _bag_messages(files: Sequence[Path]) -> Iterator[tuple[int, str, bytes]]:
         yield from heapq.merge(*(one(p) for p in files), key=lambda m: m[0])
 
 
+SLEEP_SLICE_S = 0.1
+"""Longest single sleep of ``replay_bag`` (s): how late a Ctrl-C can take effect."""
+
+
 def replay_bag(
     bag: Path | str,
     live: LiveServer,
@@ -470,7 +474,8 @@ def replay_bag(
     Every channel of the bag is advertised first (``bag_channels``; a bag of this project has
     exactly the channels of a live run). Messages go out in log-time order, paced so that log
     time follows wall time times ``rate`` (2.0 = twice real time); a late message is sent at
-    once, never skipped. Ctrl-C (``KeyboardInterrupt``) propagates; ``live`` stays usable.
+    once, never skipped. Ctrl-C (``KeyboardInterrupt``) propagates within ``SLEEP_SLICE_S``
+    however long the gap to the next message; ``live`` stays usable.
     ``clock`` (s) and ``sleep`` default to ``time.perf_counter`` and ``time.sleep``.
 
     Raises:
@@ -491,9 +496,13 @@ def replay_bag(
     for log_ns, topic, data in _bag_messages(files):
         if first_ns is None:
             first_ns = log_ns
-        delay = wall0 + (log_ns - first_ns) / 1e9 / rate - clock()
-        if delay > 0:
-            sleep(delay)
+        due = wall0 + (log_ns - first_ns) / 1e9 / rate
+        delay = due - clock()
+        while delay > 0:
+            # in slices: a SIGINT that one of the server's native threads receives does not
+            # interrupt this thread's sleep; Python raises it when the sleep returns
+            sleep(min(delay, SLEEP_SLICE_S))
+            delay = due - clock()
         live.log(topic, data, log_ns)
         last_ns = log_ns
         count += 1
