@@ -203,7 +203,7 @@ def speed_probe(seconds: float = PROBE_SECONDS) -> dict[str, float | int]:
     the next (measured: p50 1.7 times the fastest sample with nothing else running), and a
     two-step walk lasts only 0.1-0.4 s of wall time: its real-time factor samples that
     spread. ``slowdown_p50`` (p50 / min) says how far below its best the machine ran.
-    Returns ms: ``min``, ``p10``, ``p50``, ``p90``, ``max``, ``samples``, ``slowdown_p50``.
+    Returns ``min``, ``p10``, ``p50``, ``p90``, ``max`` (ms), ``samples`` and ``slowdown_p50``.
     """
     a = np.random.default_rng(0).standard_normal((60, 60)) / 60.0
     times: list[float] = []
