@@ -57,6 +57,10 @@ def test_speed_probe_times_the_same_work_each_sample():
 
 def test_quick_bench_values_are_sane(quick):
     out, result = quick
+    # the solve times are the control steps' (as metrics.json counts them), not the
+    # presolves each step gets before the walk
+    runs = [run for by_rate in result['pipeline'].values() for run in by_rate]
+    assert runs and all(run['solves'] == run['metrics_solves'] > 0 for run in runs)
     # the same NLPs: IPOPT on our formulation and do-mpc agree with plain CasADi + IPOPT
     agree = result['agreement']
     assert agree['do_mpc']['plan_torque_max_abs_nm'] < 1e-3

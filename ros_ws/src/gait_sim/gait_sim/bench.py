@@ -363,8 +363,9 @@ def _pipeline_run(trial: Path | None, config: BenchConfig, rate_hz: float,
         solve = mpc.solve
 
         def timed(*args: Any, **kwargs: Any) -> Any:
+            presolve = bool(getattr(mpc, '_presolving', False))   # (off the clock, no step)
             result = solve(*args, **kwargs)
-            if result.horizon > 0:
+            if result.horizon > 0 and not presolve:
                 times.append(1e3 * result.solve_time_s)
                 cpu.append(1e3 * result.cpu_time_s)
                 iterations.append(result.iterations)
@@ -396,7 +397,8 @@ def _pipeline_run(trial: Path | None, config: BenchConfig, rate_hz: float,
         'trial': _trial_name(trial), 'rate_hz': float(rate_hz),
         'phases': str(metrics.get('phases')),
         'realtime_factor': float(metrics.get('realtime_factor', math.nan)),
-        'solves': len(times), 'failures': int(m.get('failures', 0)),
+        'solves': len(times), 'metrics_solves': int(m.get('solves', -1)),
+        'failures': int(m.get('failures', 0)),
         'solve_ms': _summary(times), 'cpu_ms': _summary(cpu), 'deadline_ms': deadline_ms,
         'deadline_misses': int(sum(t > deadline_ms for t in times)),
         'iterations_p50': float(np.median(iterations)) if iterations else math.nan,
