@@ -19,9 +19,13 @@ from gait_contract.joints import SEGMENTS
 from gait_record.run_data import load_run
 from gait_sim.pipeline import RunRequest, run_pipeline
 
-SWAP = {name: name.replace('right', 'left') if 'right' in name else name.replace('left', 'right')
-        for name in SEGMENTS}
-"""Each segment and its mirror (the trunk is its own)."""
+_OTHER = {'right': 'left', 'left': 'right'}
+
+
+def other_side(name: str) -> str:
+    """The other side's segment or joint (``right_thigh`` -> ``left_thigh``; ``trunk``)."""
+    side, _, rest = name.partition('_')
+    return f'{_OTHER[side]}_{rest}' if side in _OTHER else name
 
 
 def mirrored_bvh(src: Path, dst: Path) -> Path:
@@ -49,15 +53,13 @@ def test_a_mirrored_capture_walks_the_mirrored_walk(runs) -> None:
     a, b = original.metrics, mirror.metrics
     assert a['status'] == b['status'] == 'ok'
     for seg in SEGMENTS:
-        assert b['rms_deg'][SWAP[seg]] == pytest.approx(a['rms_deg'][seg], abs=1e-6), seg
+        assert b['rms_deg'][other_side(seg)] == pytest.approx(a['rms_deg'][seg], abs=1e-6), seg
     for joint, value in a['joint_rms_deg'].items():
-        other = joint.replace('right', 'x').replace('left', 'right').replace('x', 'left')
-        assert b['joint_rms_deg'][other] == pytest.approx(value, abs=1e-6), joint
+        assert b['joint_rms_deg'][other_side(joint)] == pytest.approx(value, abs=1e-6), joint
     # the steps swap their stance legs and keep their times
     assert [s['stance'] for s in a['steps']] != [s['stance'] for s in b['steps']]
     knees_a, knees_b = a['gait_lab']['swing_knee'], b['gait_lab']['swing_knee']
-    assert [k['swing'] for k in knees_a] == [
-        {'left': 'right', 'right': 'left'}[k['swing']] for k in knees_b]
+    assert [k['swing'] for k in knees_a] == [_OTHER[k['swing']] for k in knees_b]
     for ka, kb in zip(knees_a, knees_b, strict=True):
         assert kb['model_peak_deg'] == pytest.approx(ka['model_peak_deg'], abs=1e-6)
         assert kb['capture_peak_deg'] == pytest.approx(ka['capture_peak_deg'], abs=1e-9)
@@ -67,7 +69,7 @@ def test_the_mirrored_plant_angles_are_the_original_ones_swapped(runs) -> None:
     original, mirror = (load_run(r.bag_dir) for r in runs)
     pa, pb = original.plant, mirror.plant
     np.testing.assert_array_equal(pa.times_s, pb.times_s)
-    order = [SEGMENTS.index(SWAP[seg]) for seg in SEGMENTS]
+    order = [SEGMENTS.index(other_side(seg)) for seg in SEGMENTS]
     # (the same arithmetic on relabelled coordinates: equal to rounding)
     np.testing.assert_allclose(pb.angles[:, order], pa.angles, rtol=0, atol=1e-9)
     assert np.abs(pa.angles[:, 1] - pa.angles[:, 2]).max() > 0.3   # (the legs do differ)
