@@ -57,7 +57,9 @@ def test_a_mirrored_capture_walks_the_mirrored_walk(runs) -> None:
     for joint, value in a['joint_rms_deg'].items():
         assert b['joint_rms_deg'][other_side(joint)] == pytest.approx(value, abs=1e-6), joint
     # the steps swap their stance legs and keep their times
-    assert [s['stance'] for s in a['steps']] != [s['stance'] for s in b['steps']]
+    assert [s['stance'] for s in a['steps']] == [_OTHER[s['stance']] for s in b['steps']]
+    assert [(s['t_start'], s['duration']) for s in a['steps']] == [
+        (s['t_start'], s['duration']) for s in b['steps']]
     knees_a, knees_b = a['gait_lab']['swing_knee'], b['gait_lab']['swing_knee']
     assert [k['swing'] for k in knees_a] == [_OTHER[k['swing']] for k in knees_b]
     for ka, kb in zip(knees_a, knees_b, strict=True):
