@@ -198,15 +198,43 @@ def test_swing_tracking_weight_and_clearance_settings() -> None:
     untracked = DoubleSupportSettings(tracking_coordinates='alpha1', trunk_tracking_weight=300.0)
     assert untracked.tracking_weights[0] == 0.0          # psi not tracked: stays off
     for name in ('swing_tracking_weight', 'clearance_m', 'toe_off_lead_s',
-                 'trunk_tracking_weight'):
+                 'trunk_tracking_weight', 'torque_rate_weight'):
         with pytest.raises(ConfigError, match=name):
             DoubleSupportSettings(**{name: -1.0})
     for bad in (0.0, 1.5, float('nan')):
         with pytest.raises(ConfigError, match='swing_fraction'):
             DoubleSupportSettings(swing_fraction=bad)
-    assert {'mpc.double_support.swing_tracking_weight', 'mpc.double_support.clearance_m',
+    assert {'mpc.double_support.torque_rate_weight',
+            'mpc.double_support.swing_tracking_weight', 'mpc.double_support.clearance_m',
             'mpc.double_support.toe_off_lead_s', 'mpc.double_support.swing_fraction'} <= set(
                 DoubleSupportSettings.PARAMETERS)
+
+
+class _CapturedError(Exception):
+    pass
+
+
+def test_this_modes_torque_rate_weight_replaces_the_seed_modes(monkeypatch) -> None:
+    """The OCP's torque-rate weight is ``torque_rate_weight`` (0: ``mpc.weights.torque_rate``)."""
+    model = CONFIG.build()
+    mpc = DoubleSupportMpc(model, SETTINGS)
+    plan = quantise_plans(cases.landing_plans_of(cases.default_gait_schedule(), mpc),
+                          SETTINGS.rate_hz)[0]
+    seen = []
+
+    def params(self, **kw):   # (the weights the control step would solve with; no solve)
+        seen.append(kw['weights'][1])
+        raise _CapturedError
+
+    monkeypatch.setattr(type(mpc.ocp.layout), 'params', params)
+    assert DoubleSupportSettings().torque_rate_weight == 0.45 != SETTINGS.w_torque_rate
+    for dss in (DoubleSupportSettings(), DoubleSupportSettings(torque_rate_weight=0.0),
+                DoubleSupportSettings(torque_rate_weight=1.5)):
+        mpc.ds_settings = dss
+        mpc.reset()
+        with pytest.raises(_CapturedError):
+            mpc.solve(plan.t_start_s, np.concatenate([plan.z0, plan.dz0]), plan)
+    assert seen == [0.45, SETTINGS.w_torque_rate, 1.5]
 
 
 def test_tracking_pulls_the_prediction_to_the_reference(walk) -> None:

@@ -121,6 +121,7 @@ mpc:
         swing_fraction: 0.75
         stance_delay: 0.2
         trunk_tracking_weight: 300.0
+        torque_rate_weight: 0.45   # this mode's torque-rate weight (leave one subject out, docs/speeds.md session 12); 0 = mpc.weights.torque_rate
         clearance_m: 0.115
         clearance_span: contact_end   # experimental (docs/speeds.md, session 9): contact_end or step
         clearance_point: ankle   # experimental: ankle or toe (a foot held swing_foot_angle_deg)

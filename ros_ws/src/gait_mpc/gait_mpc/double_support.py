@@ -261,6 +261,12 @@ class DoubleSupportSettings:
     """Weight (>= 0, per s and rad^2) of tracking the reference on the trunk ``psi``
     (overrides ``tracking_weight`` there if ``psi`` is tracked); 0 = ``tracking_weight``.
     Default 300 (leave-one-out)."""
+    torque_rate_weight: float = field(
+        default=0.45, metadata=_key('mpc.double_support.torque_rate_weight'))
+    """Weight (>= 0) of the torque-rate term in this mode, replacing
+    ``MpcSettings.w_torque_rate`` (``mpc.weights.torque_rate``, the seed mode's 0.3); 0 = that
+    one. Default 0.45 (leave one subject out over the ten shared walks, docs/speeds.md
+    session 12: every subject's fold picks it)."""
     clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
     """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
     ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out). With
@@ -347,7 +353,7 @@ class DoubleSupportSettings:
         for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
                      'toe_reach', 'tracking_weight', 'swing_tracking_weight', 'clearance_m',
                      'toe_off_lead_s', 'trunk_tracking_weight',
-                     'clearance_duration_exponent'):
+                     'clearance_duration_exponent', 'torque_rate_weight'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
@@ -1137,7 +1143,8 @@ class DoubleSupportMpc(Presolving):
             w_track = float(w_coord.max())
             mask = np.sqrt(w_coord / w_track)
             ref = np.asarray(self.reference(t_s + tau, plan), dtype=float).T
-        weights = np.array([s.w_effort, s.w_torque_rate, s.w_terminal_angle, s.w_terminal_rate,
+        rate_weight = self.ds_settings.torque_rate_weight or s.w_torque_rate
+        weights = np.array([s.w_effort, rate_weight, s.w_terminal_angle, s.w_terminal_rate,
                             w_track, self.ds_settings.regularisation])
         knot_toe = None
         if self.rocker.active:
