@@ -92,14 +92,23 @@ def test_replay_streams_every_message_with_the_bag_bytes(bag) -> None:
         assert [m for m in got if m[0] == topic] == [m for m in expected if m[0] == topic]
 
 
+class FakeClock:
+    """A wall clock that moves only when ``sleep`` is called; it keeps every sleep (s)."""
+
+    def __init__(self, start_s: float) -> None:
+        self.now = start_s
+        self.sleeps: list[float] = []
+
+    def __call__(self) -> float:
+        return self.now
+
+    def sleep(self, s: float) -> None:
+        self.sleeps.append(s)
+        self.now += s
+
+
 def test_replay_paces_log_time_to_wall_time_times_rate(bag) -> None:
-    wall = [100.0]
-    sleeps: list[float] = []
-
-    def sleep(s: float) -> None:
-        sleeps.append(s)
-        wall[0] += s
-
+    clock = FakeClock(100.0)
     expected = raw_messages(bag)
     first = expected[0][1]
     sent_at: list[tuple[float, int]] = []
@@ -107,15 +116,15 @@ def test_replay_paces_log_time_to_wall_time_times_rate(bag) -> None:
         original = live.log
 
         def log(topic: str, data: bytes, log_ns: int) -> bool:
-            sent_at.append((wall[0], log_ns))
+            sent_at.append((clock(), log_ns))
             return original(topic, data, log_ns)
 
         live.log = log  # type: ignore[method-assign]
-        stats = replay_bag(bag, live, rate=4.0, clock=lambda: wall[0], sleep=sleep)
+        stats = replay_bag(bag, live, rate=4.0, clock=clock, sleep=clock.sleep)
     assert len(sent_at) == len(expected) == stats.messages
     for at, log_ns in sent_at:  # every message leaves exactly when it is due
         assert at == pytest.approx(100.0 + (log_ns - first) / 1e9 / 4.0, abs=1e-9)
-    assert sum(sleeps) == pytest.approx(stats.bag_span_s / 4.0)
+    assert sum(clock.sleeps) == pytest.approx(stats.bag_span_s / 4.0)
     assert stats.wall_s == pytest.approx(stats.bag_span_s / 4.0)
 
 
@@ -124,17 +133,11 @@ def test_a_slow_replay_sleeps_in_slices_so_ctrl_c_takes_effect(bag) -> None:
     # KeyboardInterrupt is raised when the sleep returns, so no sleep may be long)
     from gait_sim.live import SLEEP_SLICE_S
 
-    wall = [0.0]
-    sleeps: list[float] = []
-
-    def sleep(s: float) -> None:
-        sleeps.append(s)
-        wall[0] += s
-
+    clock = FakeClock(0.0)
     with LiveServer('127.0.0.1', 0, topics=()) as live:
-        stats = replay_bag(bag, live, rate=0.01, clock=lambda: wall[0], sleep=sleep)
+        stats = replay_bag(bag, live, rate=0.01, clock=clock, sleep=clock.sleep)
     assert stats.wall_s == pytest.approx(stats.bag_span_s / 0.01)   # still paced exactly
-    assert stats.wall_s > 10 * SLEEP_SLICE_S and max(sleeps) <= SLEEP_SLICE_S
+    assert stats.wall_s > 10 * SLEEP_SLICE_S and max(clock.sleeps) <= SLEEP_SLICE_S
 
 
 def test_replay_rejects_a_bad_rate(bag) -> None:
