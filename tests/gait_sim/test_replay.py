@@ -11,6 +11,7 @@ from typing import Any
 import pytest
 from mcap.reader import make_reader
 from test_live import OFFERED, FoxgloveClient
+from test_runtime import FakeClock
 from websockets.sync.client import connect
 
 from gait_contract.errors import BagReadError
@@ -92,23 +93,8 @@ def test_replay_streams_every_message_with_the_bag_bytes(bag) -> None:
         assert [m for m in got if m[0] == topic] == [m for m in expected if m[0] == topic]
 
 
-class FakeClock:
-    """A wall clock that moves only when ``sleep`` is called; it keeps every sleep (s)."""
-
-    def __init__(self, start_s: float) -> None:
-        self.now = start_s
-        self.sleeps: list[float] = []
-
-    def __call__(self) -> float:
-        return self.now
-
-    def sleep(self, s: float) -> None:
-        self.sleeps.append(s)
-        self.now += s
-
-
 def test_replay_paces_log_time_to_wall_time_times_rate(bag) -> None:
-    clock = FakeClock(100.0)
+    clock = FakeClock()   # (at 100.0 s)
     expected = raw_messages(bag)
     first = expected[0][1]
     sent_at: list[tuple[float, int]] = []
@@ -124,7 +110,7 @@ def test_replay_paces_log_time_to_wall_time_times_rate(bag) -> None:
     assert len(sent_at) == len(expected) == stats.messages
     for at, log_ns in sent_at:  # every message leaves exactly when it is due
         assert at == pytest.approx(100.0 + (log_ns - first) / 1e9 / 4.0, abs=1e-9)
-    assert sum(clock.sleeps) == pytest.approx(stats.bag_span_s / 4.0)
+    assert sum(clock.slept) == pytest.approx(stats.bag_span_s / 4.0)
     assert stats.wall_s == pytest.approx(stats.bag_span_s / 4.0)
 
 
@@ -133,11 +119,11 @@ def test_a_slow_replay_sleeps_in_slices_so_ctrl_c_takes_effect(bag) -> None:
     # KeyboardInterrupt is raised when the sleep returns, so no sleep may be long)
     from gait_sim.live import SLEEP_SLICE_S
 
-    clock = FakeClock(0.0)
+    clock = FakeClock()
     with LiveServer('127.0.0.1', 0, topics=()) as live:
         stats = replay_bag(bag, live, rate=0.01, clock=clock, sleep=clock.sleep)
     assert stats.wall_s == pytest.approx(stats.bag_span_s / 0.01)   # still paced exactly
-    assert stats.wall_s > 10 * SLEEP_SLICE_S and max(clock.sleeps) <= SLEEP_SLICE_S
+    assert stats.wall_s > 10 * SLEEP_SLICE_S and max(clock.slept) <= SLEEP_SLICE_S
 
 
 def test_replay_rejects_a_bad_rate(bag) -> None:
