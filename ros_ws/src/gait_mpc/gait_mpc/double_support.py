@@ -1104,8 +1104,8 @@ class DoubleSupportMpc(Presolving):
             ``SolveResult``; ``w`` holds six inputs (``P2`` non-zero in double support).
             Never raises on solver failure (the last plan is shifted or held).
         """
+        t_cpu = time.thread_time()   # (read first: only the wall clock times the solve)
         t_wall = time.perf_counter()
-        t_cpu = time.process_time()
         s = self.settings
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != STATE_DIM or not np.all(np.isfinite(x)):
@@ -1239,7 +1239,7 @@ class DoubleSupportMpc(Presolving):
         status = (SolveStatus.SUCCESS if success and not late else
                   SolveStatus.LATE if success else SolveStatus.ACCEPTABLE)
         return _result(
-            cpu_time_s=time.process_time() - t_cpu,
+            cpu_time_s=time.thread_time() - t_cpu,
             stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance), success=success,
             status=status, iterations=iterations, solve_time_s=elapsed, cost=float(sol['f']),
             w=w6, prediction_times_s=np.concatenate([[t_s], t_s + tau]),
@@ -1497,7 +1497,7 @@ class DoubleSupportMpc(Presolving):
             self.deadline_misses += 1
         zeros = np.zeros((1, _NZ))
         return _result(
-            cpu_time_s=time.process_time() - t_cpu,
+            cpu_time_s=time.thread_time() - t_cpu,
             stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance), success=not held,
             status=status, iterations=iterations, solve_time_s=elapsed, cost=math.nan, w=w6,
             prediction_times_s=np.array([t_s]), prediction=x[None, :_NZ] + zeros,

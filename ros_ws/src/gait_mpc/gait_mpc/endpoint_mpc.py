@@ -88,6 +88,8 @@ class SolveResult:
     solve_time_s: float
     """Wall time of the whole ``solve`` call (s)."""
     cpu_time_s: float
+    """CPU time of the calling thread over the call (s; ``time.thread_time``: the process
+    clock would sum over every thread, and reading it can take milliseconds)."""
     cost: float
     w: NDArray[np.float64]
     prediction_times_s: NDArray[np.float64]
@@ -292,8 +294,8 @@ class EndpointMpc(Presolving):
         Returns:
             A ``SolveResult``; never raises on solver failure.
         """
+        t_cpu = time.thread_time()   # (read first: only the wall clock times the solve)
         t_wall = time.perf_counter()
-        t_cpu = time.process_time()
         s = self.settings
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != 2 * N_COORDINATES:
@@ -301,7 +303,7 @@ class EndpointMpc(Presolving):
         if not np.isfinite(x).all():
             self.solves += 1
             self.failures += 1
-            return self._hold(t_s, np.nan_to_num(x), plan, (t_wall, time.process_time()),
+            return self._hold(t_s, np.nan_to_num(x), plan, (t_wall, t_cpu),
                               plan.t_end_s - t_s, status=SolveStatus.FAILED,
                               status_text='non-finite state')
         new_step = plan.index != self._step
@@ -430,7 +432,7 @@ class EndpointMpc(Presolving):
         return SolveResult(
             stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance), success=success,
             status=status, iterations=iterations, solve_time_s=elapsed,
-            cpu_time_s=time.process_time() - t_cpu, cost=float(sol['f']), w=w6,
+            cpu_time_s=time.thread_time() - t_cpu, cost=float(sol['f']), w=w6,
             prediction_times_s=times, prediction=zk, prediction_rates=dzk, horizon=n,
             remaining_s=remaining, late=late, max_violation=violation,
             solver_status=status_text, torques_plan=torques)
@@ -688,7 +690,7 @@ class EndpointMpc(Presolving):
         return SolveResult(
             stamp_s=t_s, step_index=plan.index, stance=Stance(plan.stance),
             success=not held, status=status, iterations=iterations, solve_time_s=elapsed,
-            cpu_time_s=time.process_time() - t0[1], cost=math.nan, w=w6,
+            cpu_time_s=time.thread_time() - t0[1], cost=math.nan, w=w6,
             prediction_times_s=np.array([t_s]),
             prediction=x[None, :N_COORDINATES] + zeros,
             prediction_rates=x[None, N_COORDINATES:] + zeros,

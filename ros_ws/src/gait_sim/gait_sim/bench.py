@@ -728,8 +728,8 @@ def _variants(problems: Sequence[_Problem], config: BenchConfig,
     settings = _settings(config)
     out: dict[str, Any] = {'reference': 'ipopt_reference (solver ipopt, tol 1e-8, no JIT)',
                            'rms_tolerance_deg': 0.2, 'rounds': rounds,
-                           'note': 'cpu_ms (process time) is less sensitive to the load of '
-                                   'other processes than the wall time'}
+                           'note': 'cpu_ms (CPU time of the solving thread) is less sensitive to '
+                                   'the load of other processes than the wall time'}
     names = list(config.variants)
     acc: dict[str, dict[str, Any]] = {
         n: {'wall': [], 'cpu': [], 'it': [], 'fail': 0, 'rms': np.zeros(5)} for n in names}
