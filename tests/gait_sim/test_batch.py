@@ -244,6 +244,7 @@ def test_failed_runs_are_reported_and_the_batch_goes_on(tmp_path: Path) -> None:
     table = read_csv(res.results_csv)
     assert [r['status'] for r in table] == [r['status'] for r in res.rows]
     assert table[1]['rms_mean'] == '' and table[1]['error'] == errors[1]
+    assert float(table[0]['step_s']) == 0.5 and table[1]['step_s'] == ''   # the steps' mean
     # the numbers of an ok run are those of its metrics.json
     m = json.loads((res.tasks[0].run_dir / 'metrics.json').read_text())
     assert float(table[0]['rms_trunk']) == m['rms_deg']['trunk']
@@ -361,6 +362,54 @@ def test_a_dead_worker_process_fails_only_its_own_run(tmp_path: Path) -> None:
     assert [r['status'] for r in res.rows] == ['ok', 'ok', 'failed', 'ok', 'ok', 'ok']
     assert 'terminated abruptly' in res.rows[2]['error']
     assert len(set(calls(log))) == 5  # every other run completed (some after a retry)
+
+
+_PACED_STEP_S = {'fa_01': 0.45, 'no_01': 0.55, 'sl_01': 0.70, 'sl_02': 0.72}
+_PACED_RMS = {('fast', 0.5): 3.0, ('fast', 2.0): 4.0, ('normal', 0.5): 3.0,
+              ('normal', 2.0): 4.0, ('slow', 0.5): 6.0, ('slow', 2.0): 4.0}
+
+
+def paced_run(req: RunRequest, progress: bool = False) -> SimpleNamespace:
+    """``fake_run`` with a step time per trial and an RMS set by pace and effort."""
+    outcome = fake_run(req)
+    trial = Path(req.out_dir).name.split('__')[0]
+    effort = req.overrides['mpc']['mpc.weights.effort']
+    pace = {'fa': 'fast', 'no': 'normal', 'sl': 'slow'}[trial[:2]]
+    metrics = outcome.metrics
+    metrics['rms_deg'] = dict.fromkeys(SEGMENTS, _PACED_RMS[(pace, effort)])
+    for step in metrics['steps']:
+        step['duration'] = _PACED_STEP_S[trial]
+    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(metrics), encoding='utf-8')
+    return outcome
+
+
+def test_cli_leave_one_pace_out_scores_each_pace_with_the_setting_of_the_others(
+    fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    real = batch.run_batch
+    monkeypatch.setattr(batch, 'run_batch',
+                        lambda *a, **k: real(*a, **{**k, 'run_fn': paced_run}))
+    files = []
+    for name in _PACED_STEP_S:
+        files.append(tmp_path / f'{name}.bvh')
+        files[-1].write_text('')
+    grid = write_grid(tmp_path, 'mpc.mpc.weights.effort: [0.5, 2.0]\n')
+    out = tmp_path / 'b'
+    argv = ['batch', *map(str, files), '--grid', str(grid), '--out', str(out), '--steps', '1',
+            '--no-progress', '--lopo']
+    assert cli_main.main(argv) == 0
+    capsys.readouterr()
+    text = (out / 'lopo.md').read_text()
+    assert not (out / 'loso.md').exists()   # only what was asked for
+    # without fast: effort 0.5 = mean(3, 6, 6) = 5 > 4 -> 2.0, scored 4 on fast; the same
+    # for normal; without slow: 0.5 = 3 < 4 -> 0.5, scored 6 on both slow trials
+    chosen = {line.split(' | ')[1]: line.split(' | ')[2] for line in text.splitlines()
+              if line.startswith('| ') and line.split(' | ')[1] in _PACED_STEP_S}
+    assert chosen == {'fa_01': 'mpc.mpc.weights.effort=2.0', 'no_01': 'mpc.mpc.weights.effort=2.0',
+                      'sl_01': 'mpc.mpc.weights.effort=0.5', 'sl_02': 'mpc.mpc.weights.effort=0.5'}
+    assert '| pace | trial |' in text and '| slow | sl_02 |' in text
+    assert '| **held-out mean** | | | | 5.00 | 5.00 |' in text   # (4 + 4 + 6 + 6) / 4
 
 
 def test_cli_runs_the_batch_and_exits_1_on_failed_runs(

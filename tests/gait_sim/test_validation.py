@@ -2,7 +2,15 @@
 
 from __future__ import annotations
 
-from gait_sim.validation import leave_one_subject_out, loso_markdown, subject_of
+from gait_sim.batch import step_time_s
+from gait_sim.validation import (
+    PACE_BOUNDS_S,
+    leave_one_pace_out,
+    leave_one_subject_out,
+    loso_markdown,
+    pace_of,
+    subject_of,
+)
 
 
 def _row(trial: str, effort: float, rms: float, status: str = 'ok') -> dict:
@@ -22,7 +30,7 @@ def test_each_subject_is_scored_with_the_setting_best_on_the_others() -> None:
         _row('07_03', 0.3, 4.0), _row('07_03', 1.0, 6.0),
         _row('08_03', 0.3, 9.0), _row('08_03', 1.0, 2.0),
     ]
-    held = {h.subject: h for h in leave_one_subject_out(rows, ['mpc.mpc.weights.effort'])}
+    held = {h.group: h for h in leave_one_subject_out(rows, ['mpc.mpc.weights.effort'])}
     assert set(held) == {'02', '07', '08'}
     # without 02: A = mean(4, 4, 9) = 5.67, B = mean(6, 6, 2) = 4.67 -> B, scored 5.0 on 02
     assert held['02'].setting == {'mpc.mpc.weights.effort': 1.0}
@@ -42,6 +50,37 @@ def test_a_setting_with_failed_runs_is_not_chosen_while_another_has_none() -> No
     rows = [_row('02_01', 0.3, 3.0), _row('02_01', 1.0, 5.0),
             _row('07_01', 0.3, 1.0, status='failed'), _row('07_01', 1.0, 6.0),
             _row('07_03', 0.3, 1.0), _row('07_03', 1.0, 6.0)]
-    held = {h.subject: h for h in leave_one_subject_out(rows, ['mpc.mpc.weights.effort'])}
+    held = {h.group: h for h in leave_one_subject_out(rows, ['mpc.mpc.weights.effort'])}
     assert held['02'].setting == {'mpc.mpc.weights.effort': 1.0}   # A failed on 07_01
     assert leave_one_subject_out([_row('02_01', 0.3, 3.0)], ['mpc.mpc.weights.effort']) == []
+
+
+def test_paces_from_the_step_time() -> None:
+    fast, slow = PACE_BOUNDS_S
+    assert pace_of(fast - 1e-9) == 'fast' and pace_of(fast) == 'normal'
+    assert pace_of(slow - 1e-9) == 'normal' and pace_of(slow) == 'slow'
+    assert pace_of(None) is None and pace_of(0.0) is None and pace_of(float('nan')) is None
+    assert step_time_s({'steps': [{'duration': 0.5}, {'duration': 0.7}]}) == 0.6
+    assert step_time_s({'steps': []}) is None and step_time_s({}) is None
+
+
+def test_leave_one_pace_out_takes_a_trials_step_time_from_any_of_its_runs() -> None:
+    def row(trial: str, effort: float, rms: float, step: float | None,
+            status: str = 'ok') -> dict:
+        return {**_row(trial, effort, rms, status), 'step_s': step}
+
+    rows = [  # 08_04's failed run has no step time; its pace comes from its other run
+        row('08_09', 0.3, 3.0, 0.45), row('08_09', 1.0, 5.0, 0.45),
+        row('02_01', 0.3, 3.0, 0.55), row('02_01', 1.0, 4.0, 0.55),
+        row('08_04', 0.3, 9.0, None, status='failed'), row('08_04', 1.0, 2.0, 0.66),
+        row('nostep', 0.3, 1.0, None), row('nostep', 1.0, 1.0, None),   # left out
+    ]
+    held = {h.group: h for h in leave_one_pace_out(rows, ['mpc.mpc.weights.effort'])}
+    assert set(held) == {'fast', 'normal', 'slow'}
+    # without slow: 0.3 = 3 < 1.0 = 4.5 -> 0.3; without fast: 0.3 failed on 08_04 -> 1.0
+    assert held['slow'].setting == {'mpc.mpc.weights.effort': 0.3}
+    assert [r['status'] for r in held['slow'].rows] == ['failed']
+    assert held['fast'].setting == {'mpc.mpc.weights.effort': 1.0}
+    assert [r['rms_mean'] for r in held['fast'].rows] == [5.0]
+    text = loso_markdown(list(held.values()), ['rms_mean'], 'rms_mean', group='pace')
+    assert text.startswith('| pace | trial |') and '| slow | 08_04 |' in text

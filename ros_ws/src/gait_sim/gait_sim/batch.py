@@ -74,6 +74,7 @@ __all__ = [
     'plan_batch',
     'resolve_trials',
     'run_batch',
+    'step_time_s',
 ]
 
 RUN_KEYS: tuple[str, ...] = ('mode', 'steps', 'mass_kg', 'height_m')
@@ -681,6 +682,17 @@ def metric_row(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     return row
 
 
+def step_time_s(metrics: Mapping[str, Any]) -> float | None:
+    """Mean duration of a run's steps (s), from its ``metrics.json`` content (``None``: none).
+
+    The steps are the capture's (each step's time between its detected heel strikes), so a
+    trial has the same step time in every setting's run; ``validation.pace_of`` reads it.
+    """
+    steps = [_num(s.get('duration')) for s in metrics.get('steps') or []
+             if isinstance(s, Mapping)]
+    return _mean(steps)
+
+
 def _text(value: Any) -> str:
     return value if isinstance(value, str) else json.dumps(value)
 
@@ -734,7 +746,8 @@ class BatchResult:
     records: tuple[RunRecord, ...]
     """One per task, same order."""
     rows: tuple[dict[str, Any], ...]
-    """The results table: ``run, trial, <grid keys>, METRIC_COLUMNS, status, walk, error``.
+    """The results table: ``run, trial, step_s, <grid keys>, METRIC_COLUMNS, status, walk,
+    error`` (``step_s``: the trial's mean step time, s, ``step_time_s``).
 
     ``status`` is the run's (``ok``/``failed``: it raised), ``walk`` the walk's
     (``metrics.json`` ``status``: ``ok``, ``degraded``, ``fell``, ``failed``).
@@ -765,7 +778,8 @@ def _rows(tasks: Sequence[RunTask], records: Sequence[RunRecord], keys: Sequence
             METRIC_COLUMNS)
         setting = task.setting.as_dict()
         walk = metrics.get('status') if isinstance(metrics, dict) else None
-        rows.append({'run': task.run_id, 'trial': task.trial.name,
+        step = step_time_s(metrics) if isinstance(metrics, dict) else None
+        rows.append({'run': task.run_id, 'trial': task.trial.name, 'step_s': step,
                      **{k: setting.get(k) for k in keys}, **values,
                      'status': rec.status, 'walk': walk, 'error': rec.error})
     return rows
@@ -801,8 +815,8 @@ def _setting_text(setting: Setting) -> str:
 
 
 def _write_tables(out_dir: Path, rows: Sequence[Mapping[str, Any]]) -> tuple[Path, Path]:
-    header = list(rows[0]) if rows else ['run', 'trial', *METRIC_COLUMNS, 'status', 'walk',
-                                         'error']
+    header = list(rows[0]) if rows else ['run', 'trial', 'step_s', *METRIC_COLUMNS, 'status',
+                                         'walk', 'error']
     buf = io.StringIO()
     writer = csv.writer(buf, lineterminator='\n')
     writer.writerow(header)
@@ -811,7 +825,8 @@ def _write_tables(out_dir: Path, rows: Sequence[Mapping[str, Any]]) -> tuple[Pat
     csv_path = out_dir / 'results.csv'
     _write_atomic(csv_path, buf.getvalue())
     md_header = [h for h in header if h != 'run']
-    md = ('# Batch results\n\nOne row per run (folder `runs/<run>`), RMS vs mocap in deg '
+    md = ('# Batch results\n\nOne row per run (folder `runs/<run>`), `step_s` the trial\'s mean '
+          'step time in s, RMS vs mocap in deg '
           '(raw; `rms_seed_mean`: seed-style, mean of the four leg segments), end-point max '
           '|error| in deg, MPC solve time in ms (wall clock).\n\n'
           + _md_table(md_header, ([_md_cell(r[h]) for h in md_header] for r in rows)))

@@ -44,6 +44,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument('--loso', action='store_true',
                         help='leave one subject out: per subject, the setting best on the '
                              'others (by --metric) scored on that subject; DIR/loso.md')
+    parser.add_argument('--lopo', action='store_true',
+                        help='leave one pace out: the same per walking pace (fast, normal, '
+                             'slow: mean step time below 0.50 s, 0.50-0.65 s, from 0.65 s on); '
+                             'DIR/lopo.md')
     parser.add_argument('--no-progress', action='store_true', help='no progress bar')
 
 
@@ -78,16 +82,21 @@ def main(args: argparse.Namespace) -> int:
               f'{result.best.mean[result.metric]:.3f}')
     print(f'wrote {result.results_csv}, {result.results_md}, {result.summary_md}'
           + (f', {result.plot}' if result.plot else ''))
-    if args.loso:
+    if args.loso or args.lopo:
         from gait_sim.batch import RMS_COLUMNS
-        from gait_sim.validation import leave_one_subject_out, loso_markdown
+        from gait_sim.validation import leave_one_pace_out, leave_one_subject_out, loso_markdown
 
-        held = leave_one_subject_out(result.rows, grid.keys, result.metric)
         columns = [*RMS_COLUMNS, 'rms_mean', 'swing_knee_err_deg']
-        text = loso_markdown(held, columns, result.metric,
-                             result.best.mean if result.best is not None else None)
-        path = result.out_dir / 'loso.md'
-        path.write_text('# Leave one subject out\n\n' + text, encoding='utf-8')
-        print(text, end='')
-        print(f'wrote {path}')
+        in_sample = result.best.mean if result.best is not None else None
+        for wanted, group, fn, name, title in (
+                (args.loso, 'subject', leave_one_subject_out, 'loso.md', 'Leave one subject out'),
+                (args.lopo, 'pace', leave_one_pace_out, 'lopo.md', 'Leave one pace out')):
+            if not wanted:
+                continue
+            text = loso_markdown(fn(result.rows, grid.keys, result.metric), columns,
+                                 result.metric, in_sample, group=group)
+            path = result.out_dir / name
+            path.write_text(f'# {title}\n\n' + text, encoding='utf-8')
+            print(text, end='')
+            print(f'wrote {path}')
     return 0 if result.failed == 0 else 1
