@@ -47,8 +47,8 @@ def pace_of(step_s: float | None) -> str | None:
     """The pace of a mean step time (s): one of ``PACES``; ``None`` without a step time."""
     if step_s is None or not step_s > 0:
         return None
-    return 'fast' if step_s < PACE_BOUNDS_S[0] else 'slow' if step_s >= PACE_BOUNDS_S[1] \
-        else 'normal'
+    fast, slow = PACE_BOUNDS_S
+    return PACES[0] if step_s < fast else PACES[2] if step_s >= slow else PACES[1]
 
 
 @dataclass(frozen=True)
