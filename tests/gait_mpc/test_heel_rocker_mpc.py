@@ -10,7 +10,7 @@ import pytest
 
 from gait_contract.errors import ConfigError
 from gait_model.config import ModelConfig
-from gait_model.double_support import HEEL_ROCKER_KEY, HEEL_ROCKER_PROFILE_KEY
+from gait_model.double_support import HEEL_ROCKER_KEY, HEEL_ROCKER_PROFILE_KEY, HEEL_SLIDE_KEY
 from gait_mpc.double_support import (
     DoubleSupportMpc,
     DoubleSupportSettings,
@@ -111,7 +111,8 @@ def test_off_gives_the_parameters_and_bounds_of_the_pinned_ocp(step) -> None:
 
 def test_one_solve_keeps_the_moving_toe_and_the_fictitious_force(step) -> None:
     model, target, x0 = step
-    dss = DoubleSupportSettings(heel_rocker_pitch_deg=2.5, heel_rocker_profile='smoothstep')
+    dss = DoubleSupportSettings(heel_rocker_pitch_deg=2.5, heel_rocker_profile='smoothstep',
+                                heel_slide_m=0.0)   # (the roll alone)
     mpc = DoubleSupportMpc(model, SETTINGS, dss)
     assert mpc.ocp.moving
     seen = _capture(mpc)
@@ -175,10 +176,11 @@ def test_the_profile_is_read_by_the_nodes_and_checked() -> None:
 
 def test_prepare_projects_the_nominal_start_onto_the_rolling_frame(step) -> None:
     model, target, x0 = step
-    smooth = DoubleSupportMpc(model, SETTINGS, DoubleSupportSettings(
-        heel_rocker_pitch_deg=5.0, heel_rocker_profile='smoothstep'))
+    smooth = DoubleSupportMpc(model, SETTINGS, DoubleSupportSettings(   # (the roll alone)
+        heel_rocker_pitch_deg=5.0, heel_rocker_profile='smoothstep', heel_slide_m=0.0))
     assert smooth.start_ankle_velocity(target) is None      # lands at rest: unchanged
-    dss = DoubleSupportSettings(heel_rocker_pitch_deg=5.0, heel_rocker_profile='quadratic')
+    dss = DoubleSupportSettings(heel_rocker_pitch_deg=5.0, heel_rocker_profile='quadratic',
+                                heel_slide_m=0.0)
     mpc = DoubleSupportMpc(model, SETTINGS, dss)
     v0 = mpc.start_ankle_velocity(target)
     t_flat = max(target.t_start_s, target.t_toe_off_s - dss.toe_off_lead_s)
@@ -206,7 +208,7 @@ def test_the_playback_lands_its_plans_rolling_with_the_quadratic_profile() -> No
     from gait_model.double_support import TOE_OFF_LEAD_KEY
     from tests.fake_context import Bus, FakeContext
 
-    ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0}
+    ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0, HEEL_SLIDE_KEY: 0.0}   # (the roll)
     pinned = PlaybackNode(FakeContext(PlaybackNode, Bus(), {'phases': 'double-support',
                                                             HEEL_ROCKER_KEY: 0.0}))
     smooth = PlaybackNode(FakeContext(PlaybackNode, Bus(),

@@ -84,3 +84,13 @@ def test_run_set_refuses_bad_items_in_one_line(tmp_path: Path, item: str, needle
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and needle in err[0] and 'Traceback' not in err[0]
     assert not (tmp_path / 'x').exists()
+
+
+def test_the_worst_end_point_error_is_the_largest_magnitude() -> None:
+    from gait_sim.experiment import TrialScore
+
+    steps = [{'endpoint_error_deg': {'trunk': 0.05, 'left_shin': -0.4}},
+             {'endpoint_error_deg': {'trunk': 0.1, 'left_shin': None}}]
+    assert TrialScore('t', {'steps': steps}).endpoint_max_deg == 0.4   # not the largest signed
+    assert TrialScore('t', {'steps': []}).endpoint_max_deg != TrialScore(
+        't', {'steps': []}).endpoint_max_deg   # nan without any step

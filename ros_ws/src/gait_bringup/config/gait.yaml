@@ -30,6 +30,7 @@ mocap_playback:
       heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
       heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
       heel_rocker_max_rate_deg_s: 0.0   # experimental (docs/speeds.md, session 11): the roll's largest pitch rate (deg/s), a shorter double support lands flatter; 0 = no limit
+      heel_slide_m: 0.03   # double support: the stance ankle's forward travel from the heel strike to foot flat (m), leave one subject and one pace out (docs/speeds.md, session 13); 0 = none
     mpc:
       double_support:
         toe_off_lead_s: 0.06   # the toe-off lead (s): the quadratic roll's window of the landing plans
@@ -66,6 +67,7 @@ mpc:
       heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
       heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
       heel_rocker_max_rate_deg_s: 0.0   # experimental (docs/speeds.md, session 11): the roll's largest pitch rate (deg/s), a shorter double support lands flatter; 0 = no limit
+      heel_slide_m: 0.03   # double support: the stance ankle's forward travel from the heel strike to foot flat (m), leave one subject and one pace out (docs/speeds.md, session 13); 0 = none
     mpc:
       rate_hz: 100.0
       solver: rti
@@ -155,6 +157,7 @@ plant:
       heel_rocker_pitch_deg: 10.0   # double support: stance foot toe-up at heel strike (deg), rolls flat by the end of the toe contact; 0 = off, the pinned ankle (docs/speeds.md, sessions 8-10)
       heel_rocker_profile: quadratic   # the roll: quadratic (lands rolling) or smoothstep (no rate at the strike)
       heel_rocker_max_rate_deg_s: 0.0   # experimental (docs/speeds.md, session 11): the roll's largest pitch rate (deg/s), a shorter double support lands flatter; 0 = no limit
+      heel_slide_m: 0.03   # double support: the stance ankle's forward travel from the heel strike to foot flat (m), leave one subject and one pace out (docs/speeds.md, session 13); 0 = none
     plant:
       rate_hz: 100.0
       internal_rate_hz: 1000.0

@@ -66,8 +66,10 @@ __all__ = [
     'HEEL_ROCKER_PROFILES',
     'HEEL_ROCKER_PROFILE_KEY',
     'HEEL_ROCKER_RATE_KEY',
+    'HEEL_SLIDE_KEY',
     'HEEL_STRIKE_MODES',
     'LANDINGS',
+    'MAX_HEEL_SLIDE_M',
     'MAX_LIFT',
     'MIN_LIFT',
     'TOE_OFF_LEAD_KEY',
@@ -79,6 +81,7 @@ __all__ = [
     'HeelStrike',
     'build_double_support',
     'check_heel_rocker_rate',
+    'check_heel_slide',
     'contact_impact',
     'foot_geometry',
     'heel_rocker',
@@ -167,16 +170,19 @@ FOOT_PARAMETERS: dict[str, Any] = {
     'model.foot_length_m': 0.0, 'model.toe_reach_fraction': TOE_TIP_REACH_FRACTION,
     'model.ankle_height_m': 0.0, 'model.heel_rocker_pitch_deg': 10.0,
     'model.heel_rocker_profile': 'quadratic', 'model.heel_rocker_max_rate_deg_s': 0.0,
+    'model.heel_slide_m': 0.03,
 }
 """The trailing foot of double support (the keys and defaults of
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
 nodes; 0 = from the subject's height), and the stance foot's heel rocker
 (``HEEL_ROCKER_KEY``, deg, 0 = off, ``HEEL_ROCKER_PROFILE_KEY`` and the experimental
-``HEEL_ROCKER_RATE_KEY``, deg/s, 0 = no limit; the MPC and the plant read them). The
+``HEEL_ROCKER_RATE_KEY``, deg/s, 0 = no limit, and ``HEEL_SLIDE_KEY``, m, 0 = off; the MPC
+and the plant read them). The
 rocker's defaults, 10 deg and ``'quadratic'`` (with the MPC's ``swing_tracking_weight`` 300),
 are leave-one-subject-out's choice over a pitch x weight grid of the ten shared walks among
 the pitches that walk the bundled default gait without a failed solve (``docs/speeds.md``,
-session 10); no rate limit (session 11)."""
+session 10); no rate limit (session 11); a slide of 3 cm (leave one subject out and leave one
+pace out over {0, 1, 2, 3, 4} cm, session 13)."""
 
 
 def foot_geometry(get: Callable[[str], Any], height_m: float) -> FootGeometry:
@@ -201,6 +207,11 @@ HEEL_ROCKER_PROFILE_KEY = 'model.heel_rocker_profile'
 HEEL_ROCKER_RATE_KEY = 'model.heel_rocker_max_rate_deg_s'
 """The parameter key of the roll's largest pitch rate (deg/s; 0 = no limit): a roll shorter
 than the pitch allows starts from a smaller pitch (``HeelRocker.max_rate_rad_s``)."""
+HEEL_SLIDE_KEY = 'model.heel_slide_m'
+"""The parameter key of the stance ankle's forward travel after the heel strike (m; 0 = off):
+the foot lands still moving forward and stops over its roll (``HeelRocker.slide_m``)."""
+MAX_HEEL_SLIDE_M = 0.1
+"""The slide must be below this (m)."""
 HEEL_ROCKER_PROFILES: tuple[str, ...] = ('smoothstep', 'quadratic')
 """``theta(s) / theta0``: ``'smoothstep'`` = ``1 - (3 s^2 - 2 s^3)`` (no rate at the strike or at
 foot flat; ``HeelRocker``'s default); ``'quadratic'`` = ``(1 - s)^2`` (the parameter default,
@@ -241,6 +252,16 @@ def check_heel_rocker_rate(value: Any) -> float:
                           'a number >= 0 (deg/s)')
 
 
+def check_heel_slide(value: Any) -> float:
+    """``model.heel_slide_m`` checked: finite, ``0 <= v < 0.1`` (m, 0 = off).
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    return _finite_number(HEEL_SLIDE_KEY, value, lambda v: 0.0 <= v < MAX_HEEL_SLIDE_M,
+                          'a number in [0, 0.1) (m)')
+
+
 def check_heel_rocker_pitch(value: Any) -> float:
     """``model.heel_rocker_pitch_deg`` checked: finite, ``0 <= v < 60`` (deg).
 
@@ -271,12 +292,21 @@ class HeelRocker:
     rate of the roll is then at most ``max_rate_rad_s``, so a short double support lands
     flatter instead of slapping the foot down faster.
 
+    With ``slide_m > 0`` (and a roll) the foot also lands still travelling forward: the
+    offset gains ``(-slide_m (1 - s)^2, 0)`` over the same window, so the ankle starts
+    ``slide_m`` behind its final place at ``2 slide_m / T`` forward and stops at foot flat
+    (constant deceleration). At the heel strike the captured stance leg barely rotates while
+    the body moves on (``docs/speeds.md``, session 13): the foot has not stopped yet (heel
+    slip, heel pad and shoe).
+
     Attributes:
         pitch_rad: ``theta0`` (rad), 0 = off (the pinned stance ankle).
         heel_back_m: the ankle in front of the heel point (m), ``0.23 * 0.152 H``.
         ankle_height_m: the ankle above the heel point (m), the foot's ankle height.
         profile: one of ``HEEL_ROCKER_PROFILES`` (default ``'smoothstep'``).
         max_rate_rad_s: the roll's largest pitch rate (rad/s), 0 = no limit (default).
+        slide_m: the ankle's forward travel from the heel strike to foot flat (m), 0 = none
+            (default); only with a roll (``pitch_rad > 0``).
     """
 
     pitch_rad: float = 0.0
@@ -284,11 +314,13 @@ class HeelRocker:
     ankle_height_m: float = 0.0
     profile: str = 'smoothstep'
     max_rate_rad_s: float = 0.0
+    slide_m: float = 0.0
 
     def __post_init__(self) -> None:
         check_heel_rocker_profile(self.profile)
         _finite_number(HEEL_ROCKER_RATE_KEY, self.max_rate_rad_s, lambda v: v >= 0.0,
                        'a number >= 0 (rad/s here)')
+        check_heel_slide(self.slide_m)
 
     @property
     def active(self) -> bool:
@@ -341,7 +373,9 @@ class HeelRocker:
         """``b, db/dt, d2b/dt2`` (m, m/s, m/s^2), each shape (k, 2), at times ``t`` (s).
 
         ``b = R(theta) r0 - r0``; ``b' = theta' R'(theta) r0``, ``b'' = theta'' R'(theta) r0
-        - theta'^2 R(theta) r0`` (``R' r0 = R(theta) (-r0_y, r0_x)``).
+        - theta'^2 R(theta) r0`` (``R' r0 = R(theta) (-r0_y, r0_x)``), plus the slide's
+        ``(-slide_m (1 - s)^2, 0)`` and its derivatives (the acceleration from the right at
+        ``t_start``, as the pitch's).
         """
         theta, dth, ddth = self.pitch(t, t_start, t_flat)
         c, s = np.cos(theta), np.sin(theta)
@@ -353,28 +387,40 @@ class HeelRocker:
             b = np.zeros_like(Rr)
         db = dth[:, None] * dRr
         ddb = ddth[:, None] * dRr - (dth**2)[:, None] * Rr
+        T = float(t_flat) - float(t_start)
+        if self.slide_m > 0.0 and self.active and T > 1e-9:
+            u = (np.asarray(t, dtype=float).reshape(-1) - float(t_start)) / T
+            inside = (u >= 0.0) & (u < 1.0)
+            u = np.clip(u, 0.0, 1.0)
+            d = self.slide_m
+            b[:, 0] -= d * (1.0 - u)**2
+            db[:, 0] += np.where(inside, 2.0 * d * (1.0 - u) / T, 0.0)
+            ddb[:, 0] += np.where(inside, -2.0 * d / T**2, 0.0)
         return b, db, ddb
 
 
 def heel_rocker(pitch_deg: float, height_m: float, foot: FootGeometry | None = None,
-                profile: str = 'smoothstep', max_rate_deg_s: float = 0.0) -> HeelRocker:
+                profile: str = 'smoothstep', max_rate_deg_s: float = 0.0,
+                slide_m: float = 0.0) -> HeelRocker:
     """The heel rocker of a subject of ``height_m`` (m) with ``pitch_deg`` at heel strike.
 
     Heel point ``0.23 * 0.152 H`` behind and the ankle height (``foot.ankle_height_m``,
     default ``0.039 H``) below the ankle; the roll's pitch rate at most ``max_rate_deg_s``
-    (deg/s, 0 = no limit).
+    (deg/s, 0 = no limit); the ankle's forward slide ``slide_m`` (m, 0 = none).
 
     Raises:
         ConfigError: ``pitch_deg`` not in ``[0, 60)``, ``profile`` not one of
-            ``HEEL_ROCKER_PROFILES``, or ``max_rate_deg_s`` negative or not finite.
+            ``HEEL_ROCKER_PROFILES``, ``max_rate_deg_s`` negative or not finite, or
+            ``slide_m`` not in ``[0, 0.1)``.
     """
     deg = check_heel_rocker_pitch(pitch_deg)
     prof = check_heel_rocker_profile(profile)
     rate = math.radians(check_heel_rocker_rate(max_rate_deg_s))
+    slide = check_heel_slide(slide_m)
     h = float(height_m)
     ha = foot.ankle_height_m if foot is not None else _ANKLE_HEIGHT_FRACTION * h
     return HeelRocker(math.radians(deg), HEEL_BACK_FRACTION * _FOOT_LENGTH_FRACTION * h, ha,
-                      prof, rate)
+                      prof, rate, slide)
 
 
 def heel_rocker_from(get: Callable[[str], Any], height_m: float,
@@ -388,7 +434,7 @@ def heel_rocker_from(get: Callable[[str], Any], height_m: float,
         ConfigError: a pitch, profile or rate ``heel_rocker`` refuses.
     """
     return heel_rocker(get(HEEL_ROCKER_KEY), height_m, foot, get(HEEL_ROCKER_PROFILE_KEY),
-                       get(HEEL_ROCKER_RATE_KEY))
+                       get(HEEL_ROCKER_RATE_KEY), get(HEEL_SLIDE_KEY))
 
 
 @dataclass(frozen=True)

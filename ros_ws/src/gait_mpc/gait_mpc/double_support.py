@@ -68,6 +68,7 @@ from gait_model.double_support import (
     HEEL_ROCKER_KEY,
     HEEL_ROCKER_PROFILE_KEY,
     HEEL_ROCKER_RATE_KEY,
+    HEEL_SLIDE_KEY,
     LANDINGS,
     TOE_OFF_LEAD_S,
     TOE_TIP_REACH_FRACTION,
@@ -78,6 +79,7 @@ from gait_model.double_support import (
     check_heel_rocker_pitch,
     check_heel_rocker_profile,
     check_heel_rocker_rate,
+    check_heel_slide,
     heel_rocker,
     landing_plans,
 )
@@ -229,6 +231,12 @@ class DoubleSupportSettings:
     support too short for ``heel_rocker_pitch_deg`` at that rate lands flatter
     (``gait_model.double_support.HeelRocker.max_rate_rad_s``; experimental,
     ``docs/speeds.md`` session 11). The plant node reads the same key."""
+    heel_slide_m: float = field(default=FOOT_PARAMETERS[HEEL_SLIDE_KEY],
+                                metadata=_key(HEEL_SLIDE_KEY))
+    """The stance ankle's forward travel from the heel strike to foot flat (m, in [0, 0.1);
+    0 = none; default 0.03, chosen by leave one subject out and leave one pace out): the foot
+    lands still moving and stops over its roll (``gait_model.double_support.HeelRocker.slide_m``;
+    ``docs/speeds.md`` session 13). The playback and plant nodes read the same key."""
     tracking_weight: float = field(
         default=3e3, metadata=_key('mpc.double_support.tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the controller's ``reference`` (if it has
@@ -327,6 +335,7 @@ class DoubleSupportSettings:
         check_heel_rocker_pitch(self.heel_rocker_pitch_deg)
         check_heel_rocker_profile(self.heel_rocker_profile)
         check_heel_rocker_rate(self.heel_rocker_max_rate_deg_s)
+        check_heel_slide(self.heel_slide_m)
         if isinstance(self.rti_max_steps, bool) or not (
                 isinstance(self.rti_max_steps, int) and self.rti_max_steps >= 1):
             raise ConfigError(key['rti_max_steps'], self.rti_max_steps, 'an integer >= 1')
@@ -385,7 +394,8 @@ class DoubleSupportSettings:
     def rocker(self, height_m: float, foot: FootGeometry | None = None) -> HeelRocker:
         """The stance foot's heel rocker of a subject of ``height_m`` (m)."""
         return heel_rocker(self.heel_rocker_pitch_deg, height_m, foot or self.foot(height_m),
-                           self.heel_rocker_profile, self.heel_rocker_max_rate_deg_s)
+                           self.heel_rocker_profile, self.heel_rocker_max_rate_deg_s,
+                           self.heel_slide_m)
 
     def foot(self, height_m: float) -> FootGeometry:
         """The foot of a subject of ``height_m`` (m) with these overrides."""

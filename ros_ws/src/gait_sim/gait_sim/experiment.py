@@ -55,9 +55,10 @@ class TrialScore:
 
     @property
     def endpoint_max_deg(self) -> float:
-        """Largest end-point error over the steps and segments (degrees)."""
-        errors = [v for step in self.metrics.get('steps', [])
-                  for v in (step.get('endpoint_error_deg') or {}).values() if v is not None]
+        """Largest |end-point error| over the steps and segments (degrees)."""
+        from gait_record.metrics import endpoint_max_deg
+
+        errors = [v for v in endpoint_max_deg(self.metrics).values() if v is not None]
         return max(errors) if errors else math.nan
 
     def line(self) -> str:
