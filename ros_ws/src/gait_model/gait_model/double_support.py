@@ -176,10 +176,10 @@ FOOT_PARAMETERS: dict[str, Any] = {
 ``gait_mpc.double_support.DoubleSupportSettings``, read by the playback, MPC and plant
 nodes; 0 = from the subject's height), and the stance foot's heel rocker
 (``HEEL_ROCKER_KEY``, deg, 0 = off, ``HEEL_ROCKER_PROFILE_KEY`` and the experimental
-``HEEL_ROCKER_RATE_KEY``, deg/s, 0 = no limit, and ``HEEL_SLIDE_KEY``, m, 0 = off; the MPC
-and the plant read them). The
-rocker's defaults, 10 deg and ``'quadratic'`` (with the MPC's ``swing_tracking_weight`` 300),
-are leave-one-subject-out's choice over a pitch x weight grid of the ten shared walks among
+``HEEL_ROCKER_RATE_KEY``, deg/s, 0 = no limit, and ``HEEL_SLIDE_KEY``, m, 0 = off; the
+playback, the MPC and the plant read them). The rocker's defaults, 10 deg and
+``'quadratic'`` (with the MPC's ``swing_tracking_weight`` 300), are leave-one-subject-out's
+choice over a pitch x weight grid of the ten shared walks among
 the pitches that walk the bundled default gait without a failed solve (``docs/speeds.md``,
 session 10); no rate limit (session 11); a slide of 3 cm (leave one subject out and leave one
 pace out over {0, 1, 2, 3, 4} cm, session 13)."""
@@ -427,11 +427,12 @@ def heel_rocker_from(get: Callable[[str], Any], height_m: float,
                      foot: FootGeometry | None = None) -> HeelRocker:
     """The stance foot's heel rocker from the ``FOOT_PARAMETERS`` read with ``get(name)``.
 
-    ``heel_rocker`` of ``HEEL_ROCKER_KEY`` and ``HEEL_ROCKER_PROFILE_KEY`` (the rule the
-    playback and plant nodes share, as ``foot_geometry`` for the foot).
+    ``heel_rocker`` of ``HEEL_ROCKER_KEY``, ``HEEL_ROCKER_PROFILE_KEY``,
+    ``HEEL_ROCKER_RATE_KEY`` and ``HEEL_SLIDE_KEY`` (the rule the playback and plant nodes
+    share, as ``foot_geometry`` for the foot).
 
     Raises:
-        ConfigError: a pitch, profile or rate ``heel_rocker`` refuses.
+        ConfigError: a pitch, profile, rate or slide ``heel_rocker`` refuses.
     """
     return heel_rocker(get(HEEL_ROCKER_KEY), height_m, foot, get(HEEL_ROCKER_PROFILE_KEY),
                        get(HEEL_ROCKER_RATE_KEY), get(HEEL_SLIDE_KEY))
