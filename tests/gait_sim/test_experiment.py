@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import math
 from pathlib import Path
 
 import pytest
@@ -92,5 +93,4 @@ def test_the_worst_end_point_error_is_the_largest_magnitude() -> None:
     steps = [{'endpoint_error_deg': {'trunk': 0.05, 'left_shin': -0.4}},
              {'endpoint_error_deg': {'trunk': 0.1, 'left_shin': None}}]
     assert TrialScore('t', {'steps': steps}).endpoint_max_deg == 0.4   # not the largest signed
-    assert TrialScore('t', {'steps': []}).endpoint_max_deg != TrialScore(
-        't', {'steps': []}).endpoint_max_deg   # nan without any step
+    assert math.isnan(TrialScore('t', {'steps': []}).endpoint_max_deg)   # no step: nan
