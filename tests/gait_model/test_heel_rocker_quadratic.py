@@ -275,7 +275,8 @@ def test_landing_plans_land_rolling_with_a_quadratic_rocker() -> None:
         assert np.array_equal(a.dz0, b.dz0) and np.array_equal(a.dzT, b.dzT)
     r = heel_rocker(10.0, params.height_m, dsm.foot, profile='quadratic')
     for mode in ('braced', 'fd'):
-        plans = landing_plans(*args, mode=mode, rocker=r, toe_off_lead_s=0.06)
+        plans = landing_plans(*args, mode=mode, rocker=r, toe_off_lead_s=0.06,
+                              toe_off_lead_fraction=0.0)
         for k, plan in enumerate(plans):
             t0 = plan.t_start_s
             v = r.offset(t0, t0, max(t0, plan.t_toe_off_s - 0.06))[1][0]

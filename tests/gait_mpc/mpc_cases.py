@@ -47,7 +47,8 @@ def landing_plans_of(schedule, mpc):
 
     return landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
                          mpc.ds, rocker=mpc.rocker,
-                         toe_off_lead_s=mpc.ds_settings.toe_off_lead_s)
+                         toe_off_lead_s=mpc.ds_settings.toe_off_lead_s,
+                         toe_off_lead_fraction=mpc.ds_settings.toe_off_lead_fraction)
 
 Z_NEAR = np.array([0.05, 0.0, -0.1, 0.05, -0.4])
 """A single-support posture with the swing ankle about 3 cm above the ground (rad)."""

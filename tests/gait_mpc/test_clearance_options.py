@@ -37,9 +37,10 @@ def setup():
 
 
 def _led(plan, settings: DoubleSupportSettings):
-    """The plan as ``solve`` passes it on: the toe contact ends ``toe_off_lead_s`` early."""
+    """The plan as ``solve`` passes it on: the toe contact ends the lead early."""
+    t0, toe = plan.t_start_s, plan.t_toe_off_s
     return dataclasses.replace(plan, t_toe_off_s=max(
-        plan.t_start_s, plan.t_toe_off_s - settings.toe_off_lead_s))
+        t0, toe - settings.toe_off_lead_s - settings.toe_off_lead_fraction * (toe - t0)))
 
 
 def _low(mpc: DoubleSupportMpc, plan, settings: DoubleSupportSettings, t_s: float):

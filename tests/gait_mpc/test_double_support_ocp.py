@@ -204,9 +204,13 @@ def test_swing_tracking_weight_and_clearance_settings() -> None:
     for bad in (0.0, 1.5, float('nan')):
         with pytest.raises(ConfigError, match='swing_fraction'):
             DoubleSupportSettings(swing_fraction=bad)
+    for bad in (-0.1, 1.0, float('nan')):
+        with pytest.raises(ConfigError, match='toe_off_lead_fraction'):
+            DoubleSupportSettings(toe_off_lead_fraction=bad)
     assert {'mpc.double_support.torque_rate_weight',
             'mpc.double_support.swing_tracking_weight', 'mpc.double_support.clearance_m',
-            'mpc.double_support.toe_off_lead_s', 'mpc.double_support.swing_fraction'} <= set(
+            'mpc.double_support.toe_off_lead_s', 'mpc.double_support.toe_off_lead_fraction',
+            'mpc.double_support.swing_fraction'} <= set(
                 DoubleSupportSettings.PARAMETERS)
 
 
@@ -262,8 +266,10 @@ def test_one_solve_respects_the_contact_constraints(walk) -> None:
     mpc.reset()
     r = mpc.solve(plan.t_start_s, x, plan)
     assert r.success and not r.held and r.max_violation < 1e-5
-    # the toe contact ends toe_off_lead_s before the plan's toe off
-    lead = mpc.ds_settings.toe_off_lead_s
+    # the toe contact ends the lead (toe_off_lead_s + toe_off_lead_fraction of the double
+    # support) before the plan's toe off
+    lead = mpc.ds_settings.toe_off_lead_s + mpc.ds_settings.toe_off_lead_fraction * (
+        plan.t_toe_off_s - plan.t_start_s)
     early = dataclasses.replace(plan, t_toe_off_s=max(plan.t_start_s, plan.t_toe_off_s - lead))
     _, delta = phase_grid(plan.t_start_s, early, SETTINGS.period_s, SETTINGS.knots)
     forces = mpc.planned_toe_forces()
@@ -292,11 +298,13 @@ def test_closed_loop_double_support(walk) -> None:
     assert out.swing_penetration.samples == 0
     assert out.stance_force[:, 1].min() > 0.0
     # the phases follow the plans: double support from each start to its toe off (brought
-    # forward by toe_off_lead_s)
+    # forward by the lead)
     q = loop.plans
-    lead = walk[0].ds_settings.toe_off_lead_s
+    dss = walk[0].ds_settings
     for plan in q:
         sel = (loop.times_s >= plan.t_start_s - 1e-9) & (loop.times_s < plan.t_end_s - 1e-9)
+        lead = dss.toe_off_lead_s + dss.toe_off_lead_fraction * (
+            plan.t_toe_off_s - plan.t_start_s)
         in_ds = loop.times_s[sel] < max(plan.t_start_s, plan.t_toe_off_s - lead) - 1e-9
         assert np.array_equal(out.phase[sel].astype(bool), in_ds)
     # trailing ankle torque only in double support

@@ -183,7 +183,8 @@ def test_prepare_projects_the_nominal_start_onto_the_rolling_frame(step) -> None
                                 heel_slide_m=0.0)
     mpc = DoubleSupportMpc(model, SETTINGS, dss)
     v0 = mpc.start_ankle_velocity(target)
-    t_flat = max(target.t_start_s, target.t_toe_off_s - dss.toe_off_lead_s)
+    t0, toe = target.t_start_s, target.t_toe_off_s
+    t_flat = max(t0, toe - dss.toe_off_lead_s - dss.toe_off_lead_fraction * (toe - t0))
     assert np.allclose(v0, mpc.rocker.offset(target.t_start_s, target.t_start_s, t_flat)[1][0])
     assert np.linalg.norm(v0) > 0.1
     ds = mpc.ds
@@ -205,7 +206,12 @@ def test_prepare_projects_the_nominal_start_onto_the_rolling_frame(step) -> None
 
 def test_the_playback_lands_its_plans_rolling_with_the_quadratic_profile() -> None:
     from gait_mocap.playback_node import PlaybackNode
-    from gait_model.double_support import TOE_OFF_LEAD_KEY
+    from gait_model.double_support import (
+        TOE_OFF_LEAD_FRACTION,
+        TOE_OFF_LEAD_FRACTION_KEY,
+        TOE_OFF_LEAD_KEY,
+        TOE_OFF_LEAD_S,
+    )
     from tests.fake_context import Bus, FakeContext
 
     ds = {'phases': 'double-support', HEEL_ROCKER_KEY: 10.0, HEEL_SLIDE_KEY: 0.0}   # (the roll)
@@ -215,7 +221,8 @@ def test_the_playback_lands_its_plans_rolling_with_the_quadratic_profile() -> No
                                       {**ds, HEEL_ROCKER_PROFILE_KEY: 'smoothstep'}))
     quad = PlaybackNode(FakeContext(PlaybackNode, Bus(),
                                     {**ds, HEEL_ROCKER_PROFILE_KEY: 'quadratic'}))
-    assert PlaybackNode.PARAMETERS[TOE_OFF_LEAD_KEY] == 0.06
+    assert PlaybackNode.PARAMETERS[TOE_OFF_LEAD_KEY] == TOE_OFF_LEAD_S     # the MPC's too
+    assert PlaybackNode.PARAMETERS[TOE_OFF_LEAD_FRACTION_KEY] == TOE_OFF_LEAD_FRACTION
     for a, b, c in zip(pinned.plans, smooth.plans, quad.plans, strict=True):
         assert np.array_equal(a.dz0, b.dz0)                     # smoothstep: at rest
         assert np.max(np.abs(a.dz0 - c.dz0)) > 1e-3             # quadratic: rolling

@@ -111,6 +111,24 @@ def test_toe_off_lead_releases_the_toe_earlier() -> None:
         DoubleSupportPlant(MODEL, toe_off_lead_s=-0.01)
 
 
+def test_the_lead_can_scale_with_the_double_support() -> None:
+    """``toe_off_lead_fraction`` of the heel strike to toe off is added to the fixed lead."""
+    w = np.array([0.0, 0.0, 0.0, 0.0, 0.0, -20.0])
+    scaled = DoubleSupportPlant(MODEL, PlantSettings(), toe_off_lead_s=0.01,
+                                toe_off_lead_fraction=0.3)
+    same = DoubleSupportPlant(MODEL, PlantSettings())
+    scaled.reset(_plan(toe_off_s=0.1))          # 0.01 s + 30 % of 0.1 s: released at 0.06 s
+    same.reset(_plan(toe_off_s=0.06))
+    assert scaled.t_toe_off_s == pytest.approx(0.06)
+    for p in (scaled, same):
+        p.advance(w, 0.08)
+    assert scaled.phase == same.phase == Phase.SINGLE
+    assert np.allclose(scaled.x, same.x, atol=1e-12)
+    for bad in (-0.1, 1.0, float('nan')):
+        with pytest.raises(ValueError, match='toe_off_lead_fraction'):
+            DoubleSupportPlant(MODEL, toe_off_lead_fraction=bad)
+
+
 def test_generalised_torques_include_the_foot_in_double_support(plant) -> None:
     w = np.array([1.0, 2.0, 3.0, 4.0, 5.0, 6.0])
     plant.advance(w, 0.01)

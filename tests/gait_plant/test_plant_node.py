@@ -222,22 +222,29 @@ def test_double_support_node_integrates_like_the_core_plant_with_its_heel_strike
     from gait_contract.node_api import STATUS_PERIOD_KEY
     from gait_contract.records import DiagnosticRecord
     from gait_contract.topics import DIAGNOSTICS
-    from gait_model.double_support import HEEL_SLIDE_KEY
+    from gait_model.double_support import (
+        HEEL_SLIDE_KEY,
+        TOE_OFF_LEAD_FRACTION,
+        TOE_OFF_LEAD_FRACTION_KEY,
+    )
     from gait_plant.double_support import DoubleSupportPlant, Phase
     from gait_plant.plant_node import DS_DIAGNOSTICS, TOE_OFF_LEAD_KEY
 
     first, second, foot = _ds_plans()
     default = PlantNode(FakeContext(PlantNode, Bus(), {'phases': 'double-support'}))
-    assert default.plant.toe_off_lead_s == TOE_OFF_LEAD_S > 0   # the MPC's default too
+    assert default.plant.toe_off_lead_s == TOE_OFF_LEAD_S        # the MPC's defaults too
+    assert default.plant.toe_off_lead_fraction == TOE_OFF_LEAD_FRACTION
+    assert TOE_OFF_LEAD_S > 0 or TOE_OFF_LEAD_FRACTION > 0       # (a lead by default)
     bus = Bus()
     # (these short plans leave toe off 20 ms after each start: the toe is released on time;
     # the default 3 cm slide within 20 ms would land the foot at 3 m/s and the walk falls)
     ctx = FakeContext(PlantNode, bus, {'phases': 'double-support', TOE_OFF_LEAD_KEY: 0.0,
+                                       TOE_OFF_LEAD_FRACTION_KEY: 0.0,
                                        HEEL_SLIDE_KEY: 0.0, AWAIT_KEY: '',
                                        STATUS_PERIOD_KEY: 0.0})
     node = PlantNode(ctx)
     assert isinstance(node.plant, DoubleSupportPlant) and DIAGNOSTICS in ctx.publishers
-    assert node.plant.toe_off_lead_s == 0.0
+    assert node.plant.toe_off_lead_s == node.plant.toe_off_lead_fraction == 0.0
     for p in (first, second):
         bus.deliver(STEP_PLAN, p.to_record())
     (period, wall_tick), = ctx.wall_timers

@@ -178,15 +178,19 @@ def test_seed_parameter_set(ctx) -> None:
     assert np.allclose(_angles(ctx)[-1].position, z)
 
 
-def test_double_support_mode_references_both_phases_of_a_step() -> None:
+@pytest.mark.parametrize('lead, fraction, t_ds', [
+    (0.045, 0.0, 0.155),      # double support: 0.2 .. 0.355 s (off-tick)
+    (0.01, 0.25, 0.14),       # 0.01 s + a quarter of the 0.2 s double support
+])
+def test_double_support_mode_references_both_phases_of_a_step(lead, fraction, t_ds) -> None:
     """Hermite of the boundary states until the (earlier) toe off, then the ballistic step."""
-    from gait_model.double_support import TOE_OFF_LEAD_KEY
+    from gait_model.double_support import TOE_OFF_LEAD_FRACTION_KEY, TOE_OFF_LEAD_KEY
 
-    lead, t0, T, toe = 0.045, 0.2, 0.6, 0.2      # double support: 0.2 .. 0.355 s (off-tick)
+    t0, T, toe = 0.2, 0.6, 0.2
     dz0 = np.array([0.1, -1.2, 2.0, -0.5, 1.5])
     dzT = np.array([-0.2, -0.8, 1.0, -1.5, 0.5])
     ctx = FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double-support',
-                       TOE_OFF_LEAD_KEY: lead})
+                       TOE_OFF_LEAD_KEY: lead, TOE_OFF_LEAD_FRACTION_KEY: fraction})
     node = ReferenceNode(ctx)
     assert node.phases == 'double-support'
     plan = StepPlan(index=0, stance=Stance.RIGHT, t_start_s=t0, duration_s=T,
@@ -195,7 +199,7 @@ def test_double_support_mode_references_both_phases_of_a_step() -> None:
     ctx.run_until(t0 + T)
     out = _angles(ctx)
     assert len(out) == 61
-    t_ds = toe - lead
+    assert t_ds == pytest.approx(toe - lead - fraction * toe)
     # the oracle: the Hermite as a cubic polynomial through the boundary states
     basis = np.array([[1, 0, 0, 0], [0, 1, 0, 0], [1, T, T ** 2, T ** 3],
                       [0, 1, 2 * T, 3 * T ** 2]], dtype=float)
@@ -232,13 +236,16 @@ def test_double_support_mode_references_both_phases_of_a_step() -> None:
 
 def test_bad_phase_or_lead_is_refused() -> None:
     from gait_contract.errors import ConfigError, GaitInputError
-    from gait_model.double_support import TOE_OFF_LEAD_KEY
+    from gait_model.double_support import TOE_OFF_LEAD_FRACTION_KEY, TOE_OFF_LEAD_KEY
 
     with pytest.raises(ConfigError):
         ReferenceNode(FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double'}))
     with pytest.raises(GaitInputError, match='toe_off_lead_s'):
         ReferenceNode(FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double-support',
                                    TOE_OFF_LEAD_KEY: -0.1}))
+    with pytest.raises(ConfigError, match='toe_off_lead_fraction'):
+        ReferenceNode(FakeContext({**ReferenceNode.PARAMETERS, 'phases': 'double-support',
+                                   TOE_OFF_LEAD_FRACTION_KEY: 1.0}))
 
 
 def test_a_step_evaluated_at_once_equals_it_sample_by_sample() -> None:

@@ -34,6 +34,7 @@ mocap_playback:
     mpc:
       double_support:
         toe_off_lead_s: 0.06   # the toe-off lead (s): the quadratic roll's window of the landing plans
+        toe_off_lead_fraction: 0.0   # plus this fraction of each double support (heel strike to toe off); 0 = a fixed lead
 reference:
   ros__parameters:
     subject:
@@ -50,6 +51,7 @@ reference:
     mpc:
       double_support:
         toe_off_lead_s: 0.06
+        toe_off_lead_fraction: 0.0
 mpc:
   ros__parameters:
     subject:
@@ -130,6 +132,7 @@ mpc:
         swing_foot_angle_deg: 10.0
         clearance_duration_exponent: 0.0   # experimental: lift x (0.55 s / step)^p; 0 = off
         toe_off_lead_s: 0.06
+        toe_off_lead_fraction: 0.0
         rti_max_steps: 4   # this mode's Gauss-Newton steps per control step at most
         rti_step_tol: 0.0
         toe_off_restart: true
@@ -171,6 +174,7 @@ plant:
     mpc:
       double_support:
         toe_off_lead_s: 0.06
+        toe_off_lead_fraction: 0.0
     timing: lockstep
     clock:
       deadline_s: 5.0

@@ -130,21 +130,30 @@ def load_schedule(
 
 def double_support_plans(schedule: StepSchedule, model: Any, foot: Any,
                          landing: str = 'braced', rocker: Any = None,
-                         toe_off_lead_s: float | None = None) -> tuple[StepPlan, ...]:
+                         toe_off_lead_s: float | None = None,
+                         toe_off_lead_fraction: float | None = None) -> tuple[StepPlan, ...]:
     """The schedule's plans with boundary rates consistent with double support.
 
     ``gait_model.double_support.landing_plans`` of ``schedule.plans`` with the capture's hip
     velocity and finite-difference stance rates at the heel strikes (boundary values only),
     for the closed-chain model of ``model`` (a ``gait_model.BipedModel``) with ``foot`` (a
     ``gait_model.double_support.FootGeometry``). ``landing``: ``'braced'`` (default),
-    ``'impact'`` or ``'fd'``. ``rocker``, ``toe_off_lead_s``: the stance foot's heel rocker
-    and the toe-off lead (``landing_plans``; default none and ``TOE_OFF_LEAD_S``).
+    ``'impact'`` or ``'fd'``. ``rocker``, ``toe_off_lead_s``, ``toe_off_lead_fraction``: the
+    stance foot's heel rocker and the toe-off lead (``landing_plans``; default none,
+    ``TOE_OFF_LEAD_S`` and ``TOE_OFF_LEAD_FRACTION``).
     """
-    from gait_model.double_support import TOE_OFF_LEAD_S, build_double_support, landing_plans
+    from gait_model.double_support import (
+        TOE_OFF_LEAD_FRACTION,
+        TOE_OFF_LEAD_S,
+        build_double_support,
+        landing_plans,
+    )
 
     lead = TOE_OFF_LEAD_S if toe_off_lead_s is None else float(toe_off_lead_s)
+    fraction = (TOE_OFF_LEAD_FRACTION if toe_off_lead_fraction is None
+                else float(toe_off_lead_fraction))
     return landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
-                         build_double_support(model, foot), landing, rocker, lead)
+                         build_double_support(model, foot), landing, rocker, lead, fraction)
 
 
 @dataclass(frozen=True)

@@ -61,8 +61,12 @@ from gait_mocap.steps import captured_boundary_plans
 from gait_model.config import ModelConfig
 from gait_model.double_support import (
     FOOT_PARAMETERS,
+    TOE_OFF_LEAD_FRACTION,
+    TOE_OFF_LEAD_FRACTION_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
+    check_toe_off_lead,
+    check_toe_off_lead_fraction,
     foot_geometry,
     heel_rocker_from,
 )
@@ -102,6 +106,7 @@ class PlaybackNode:
         **ModelConfig.PARAMETERS,
         **FOOT_PARAMETERS,
         TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S,
+        TOE_OFF_LEAD_FRACTION_KEY: TOE_OFF_LEAD_FRACTION,
     }
 
     def __init__(self, ctx: NodeContext) -> None:
@@ -131,7 +136,8 @@ class PlaybackNode:
             rocker = heel_rocker_from(ctx.parameter, params.height_m, foot)
             self.plans = double_support_plans(
                 self.schedule, config.build(), foot, landing, rocker,
-                float(ctx.parameter(TOE_OFF_LEAD_KEY)))
+                check_toe_off_lead(ctx.parameter(TOE_OFF_LEAD_KEY)),
+                check_toe_off_lead_fraction(ctx.parameter(TOE_OFF_LEAD_FRACTION_KEY)))
         if len(self.plans) > STEP_PLAN.qos.depth:
             raise GaitInputError(
                 f'steps={len(self.plans)}: at most {STEP_PLAN.qos.depth} steps per run (the '

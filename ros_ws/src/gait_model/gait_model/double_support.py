@@ -72,6 +72,8 @@ __all__ = [
     'MAX_HEEL_SLIDE_M',
     'MAX_LIFT',
     'MIN_LIFT',
+    'TOE_OFF_LEAD_FRACTION',
+    'TOE_OFF_LEAD_FRACTION_KEY',
     'TOE_OFF_LEAD_KEY',
     'TOE_OFF_LEAD_S',
     'TOE_TIP_REACH_FRACTION',
@@ -82,12 +84,15 @@ __all__ = [
     'build_double_support',
     'check_heel_rocker_rate',
     'check_heel_slide',
+    'check_toe_off_lead',
+    'check_toe_off_lead_fraction',
     'contact_impact',
     'foot_geometry',
     'heel_rocker',
     'heel_rocker_from',
     'heel_strike',
     'landing_plans',
+    'toe_contact_end_s',
 ]
 
 HEEL_STRIKE_MODES: tuple[str, ...] = ('relabel', 'impact')
@@ -119,6 +124,29 @@ TOE_OFF_LEAD_S = 0.06
 """How long (s) before the detected toe off (Zeni) the toe contact of double support ends by
 default: the toe is nearly unloaded at the end of pre-swing (chosen by leave-one-out over
 the six CMU trials, docs/double_support.md)."""
+TOE_OFF_LEAD_FRACTION_KEY = 'mpc.double_support.toe_off_lead_fraction'
+"""The parameter key of the lead's part that scales with the double support, read by the
+same nodes as ``TOE_OFF_LEAD_KEY``."""
+TOE_OFF_LEAD_FRACTION = 0.0
+"""Default of that part: the fraction (of the plan's double support, heel strike to the
+detected toe off) added to ``TOE_OFF_LEAD_S``; 0 = a fixed lead."""
+
+
+def toe_contact_end_s(t_start_s: float, t_toe_off_s: float, lead_s: float = TOE_OFF_LEAD_S,
+                      lead_fraction: float = TOE_OFF_LEAD_FRACTION) -> float:
+    """When the trailing toe's contact ends (s, on the clock of the arguments).
+
+    The plan's detected toe off ``t_toe_off_s`` less a lead of
+    ``lead_s + lead_fraction (t_toe_off_s - t_start_s)``, never before the step start
+    ``t_start_s``: the toe is nearly unloaded over the end of pre-swing, a part of the double
+    support that lasts longer on slower walks. The one rule of the MPC, the plant, the
+    reference and the landing plans.
+    """
+    t0, t_off = float(t_start_s), float(t_toe_off_s)
+    lead = float(lead_s) + float(lead_fraction) * max(0.0, t_off - t0)
+    if lead <= 0.0:
+        return t_off
+    return max(t0, t_off - lead)
 
 
 @dataclass(frozen=True)
@@ -260,6 +288,25 @@ def check_heel_slide(value: Any) -> float:
     """
     return _finite_number(HEEL_SLIDE_KEY, value, lambda v: 0.0 <= v < MAX_HEEL_SLIDE_M,
                           'a number in [0, 0.1) (m)')
+
+
+def check_toe_off_lead(value: Any) -> float:
+    """``mpc.double_support.toe_off_lead_s`` checked: finite and ``>= 0`` (s).
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    return _finite_number(TOE_OFF_LEAD_KEY, value, lambda v: v >= 0.0, 'a number >= 0 (s)')
+
+
+def check_toe_off_lead_fraction(value: Any) -> float:
+    """``mpc.double_support.toe_off_lead_fraction`` checked: finite, ``0 <= v < 1``.
+
+    Raises:
+        ConfigError: otherwise.
+    """
+    return _finite_number(TOE_OFF_LEAD_FRACTION_KEY, value, lambda v: 0.0 <= v < 1.0,
+                          'a number in [0, 1) (fraction of the double support)')
 
 
 def check_heel_rocker_pitch(value: Any) -> float:
@@ -938,7 +985,8 @@ finite-difference rates projected onto the contacts in the kinetic-energy metric
 def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
                   fd_stance_rates: NDArray[np.float64], ds: DoubleSupportModel,
                   mode: str = 'braced', rocker: HeelRocker | None = None,
-                  toe_off_lead_s: float = TOE_OFF_LEAD_S) -> tuple[StepPlan, ...]:
+                  toe_off_lead_s: float = TOE_OFF_LEAD_S,
+                  toe_off_lead_fraction: float = TOE_OFF_LEAD_FRACTION) -> tuple[StepPlan, ...]:
     """Plans whose boundary rates are the captured heel strikes after a rigid landing impact.
 
     At each captured heel strike (a step's start, and its end = the next step's start) the
@@ -959,9 +1007,12 @@ def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
         rocker: the stance foot's heel rocker; with a roll that starts with a rate
             (``profile='quadratic'``) each heel strike lands rolling: the landing ankle's
             target is ``b'`` of the step that starts there (its roll from the start to its
-            toe off less ``toe_off_lead_s``; ``contact_impact``'s ``landing_velocity``, the
-            projection's ``G dz = -n . b'`` with ``'fd'``). Default / smoothstep: at rest.
+            toe off less the lead, ``toe_contact_end_s``; ``contact_impact``'s
+            ``landing_velocity``, the projection's ``G dz = -n . b'`` with ``'fd'``). Default /
+            smoothstep: at rest.
         toe_off_lead_s: the toe-off lead of the double-support MPC and plant (s).
+        toe_off_lead_fraction: its part that scales with the double support
+            (``toe_contact_end_s``).
     """
     if mode not in LANDINGS:
         raise ValueError(f'landing mode {mode!r}: expected one of {LANDINGS}')
@@ -970,9 +1021,8 @@ def landing_plans(plans: Sequence[StepPlan], hip_velocity: NDArray[np.float64],
         if rocker is None or not rocker.active:
             return None
         t0 = float(plan.t_start_s)
-        t_flat = float(plan.t_toe_off_s)
-        if toe_off_lead_s > 0:
-            t_flat = max(t0, t_flat - toe_off_lead_s)
+        t_flat = toe_contact_end_s(t0, plan.t_toe_off_s, toe_off_lead_s,
+                                   toe_off_lead_fraction)
         db = rocker.offset(t0, t0, t_flat)[1][0]
         return db if np.any(db != 0.0) else None
 

@@ -70,6 +70,9 @@ from gait_model.double_support import (
     HEEL_ROCKER_RATE_KEY,
     HEEL_SLIDE_KEY,
     LANDINGS,
+    TOE_OFF_LEAD_FRACTION,
+    TOE_OFF_LEAD_FRACTION_KEY,
+    TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
     TOE_TIP_REACH_FRACTION,
     DoubleSupportModel,
@@ -80,8 +83,10 @@ from gait_model.double_support import (
     check_heel_rocker_profile,
     check_heel_rocker_rate,
     check_heel_slide,
+    check_toe_off_lead_fraction,
     heel_rocker,
     landing_plans,
+    toe_contact_end_s,
 )
 from gait_model.dynamics import relabel
 from gait_mpc._params import flatten, parameters_of, values_from
@@ -302,11 +307,18 @@ class DoubleSupportSettings:
     ``clearance_m (CLEARANCE_REFERENCE_STEP_S / T)^p``; 0 (the default) = the same lift on
     every step."""
     toe_off_lead_s: float = field(
-        default=TOE_OFF_LEAD_S, metadata=_key('mpc.double_support.toe_off_lead_s'))
+        default=TOE_OFF_LEAD_S, metadata=_key(TOE_OFF_LEAD_KEY))
     """The toe contact ends this long (s, >= 0) before each plan's ``t_toe_off_s`` (not
     before the step start): the toe is nearly unloaded at the end of pre-swing. Default 0.06
     (leave-one-out); the plant's ``DoubleSupportPlant(toe_off_lead_s=...)`` must be the
     same (the plant node reads the same key)."""
+    toe_off_lead_fraction: float = field(
+        default=TOE_OFF_LEAD_FRACTION, metadata=_key(TOE_OFF_LEAD_FRACTION_KEY))
+    """The lead's part that scales with the double support: this fraction (0 <= v < 1) of each
+    plan's heel strike to toe off is added to ``toe_off_lead_s``
+    (``gait_model.double_support.toe_contact_end_s``); the plant's
+    ``DoubleSupportPlant(toe_off_lead_fraction=...)`` must be the same (the playback, plant
+    and reference nodes read the same key)."""
 
     rti_max_steps: int = field(
         default=RTI_MAX_STEPS, metadata=_key('mpc.double_support.rti_max_steps'))
@@ -336,6 +348,7 @@ class DoubleSupportSettings:
         check_heel_rocker_profile(self.heel_rocker_profile)
         check_heel_rocker_rate(self.heel_rocker_max_rate_deg_s)
         check_heel_slide(self.heel_slide_m)
+        check_toe_off_lead_fraction(self.toe_off_lead_fraction)
         if isinstance(self.rti_max_steps, bool) or not (
                 isinstance(self.rti_max_steps, int) and self.rti_max_steps >= 1):
             raise ConfigError(key['rti_max_steps'], self.rti_max_steps, 'an integer >= 1')
@@ -1042,12 +1055,16 @@ class DoubleSupportMpc(Presolving):
         """The stance ankle's ``b'`` (2,) at ``plan``'s start, ``None`` when at rest."""
         if not self.rocker.active:
             return None
-        lead = self.ds_settings.toe_off_lead_s
         t0 = float(plan.t_start_s)
-        t_flat = max(t0, float(plan.t_toe_off_s) - lead) if lead > 0 else float(
-            plan.t_toe_off_s)
+        t_flat = self.contact_end_s(plan)
         db = self.rocker.offset(t0, t0, t_flat)[1][0]
         return db if np.any(db != 0.0) else None
+
+    def contact_end_s(self, plan: StepPlan) -> float:
+        """When ``plan``'s toe contact ends (s, run clock): its toe off less the lead."""
+        return toe_contact_end_s(plan.t_start_s, plan.t_toe_off_s,
+                                 self.ds_settings.toe_off_lead_s,
+                                 self.ds_settings.toe_off_lead_fraction)
 
     def reset(self) -> None:
         """Forget warm start, presolves, previous torque and step (a new walk)."""
@@ -1120,12 +1137,10 @@ class DoubleSupportMpc(Presolving):
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != STATE_DIM or not np.all(np.isfinite(x)):
             raise ValueError('state must be 10 finite values [z, dz]')
-        lead = self.ds_settings.toe_off_lead_s
-        if lead > 0:
+        if self.ds_settings.toe_off_lead_s > 0 or self.ds_settings.toe_off_lead_fraction > 0:
             given, led = self._led
             if plan is not given:   # (the same plan object on every tick of a step)
-                led = dataclasses.replace(
-                    plan, t_toe_off_s=max(plan.t_start_s, plan.t_toe_off_s - lead))
+                led = dataclasses.replace(plan, t_toe_off_s=self.contact_end_s(plan))
                 self._led = (plan, led)
             plan = led
         if plan.index != self._step:
@@ -1597,6 +1612,7 @@ def simulate_phases(
     plant = DoubleSupportPlant(model, plant_settings or PlantSettings(),
                                foot=mpc.ds.foot,
                                toe_off_lead_s=mpc.ds_settings.toe_off_lead_s,
+                               toe_off_lead_fraction=mpc.ds_settings.toe_off_lead_fraction,
                                rocker=mpc.rocker)
     plant.reset(qplans[0])
     targets = [phase_target(p, qplans[i + 1] if i + 1 < len(qplans) else None,

@@ -152,6 +152,8 @@ class DelayCompensation:
         if isinstance(mpc, DoubleSupportMpc):
             self.plant = DoubleSupportPlant(model, settings, foot=mpc.ds.foot,
                                             toe_off_lead_s=mpc.ds_settings.toe_off_lead_s,
+                                            toe_off_lead_fraction=(
+                                                mpc.ds_settings.toe_off_lead_fraction),
                                             rocker=mpc.rocker)
         else:
             self.plant = Plant(model, settings)

@@ -39,6 +39,7 @@ from gait_model.double_support import (
     HeelStrike,
     build_double_support,
     heel_strike,
+    toe_contact_end_s,
 )
 from gait_plant.integrator import FastFunction, compile_function
 from gait_plant.plant import Plant, PlantSettings
@@ -105,6 +106,10 @@ class DoubleSupportPlant(Plant):
         toe_off_lead_s: the toe is released this long (s, >= 0) before each plan's
             ``t_toe_off_s`` (not before the step start); default 0. The double-support MPC's
             ``mpc.double_support.toe_off_lead_s`` must be the same.
+        toe_off_lead_fraction: and, added to that lead, this fraction (0 <= v < 1) of each
+            plan's heel strike to toe off (``gait_model.double_support.toe_contact_end_s``);
+            default 0. The MPC's ``mpc.double_support.toe_off_lead_fraction`` must be the
+            same.
         rocker: the stance foot's heel rocker in double support (default off: the stance
             ankle pinned at the heel strike). With one the stance ankle moves by
             ``HeelRocker.offset`` from the heel strike to the end of the toe contact, the
@@ -125,12 +130,17 @@ class DoubleSupportPlant(Plant):
     def __init__(self, model: Any, settings: PlantSettings | None = None, *,
                  foot: FootGeometry | None = None,
                  baumgarte_hz: float = DEFAULT_BAUMGARTE_HZ, brace_knee: bool = True,
-                 toe_off_lead_s: float = 0.0, rocker: HeelRocker | None = None) -> None:
+                 toe_off_lead_s: float = 0.0, toe_off_lead_fraction: float = 0.0,
+                 rocker: HeelRocker | None = None) -> None:
         super().__init__(model, settings)
         self.rocker = rocker if rocker is not None else HeelRocker()
         if not (math.isfinite(toe_off_lead_s) and toe_off_lead_s >= 0):
             raise ValueError(f'toe_off_lead_s {toe_off_lead_s}: expected a finite number >= 0')
         self.toe_off_lead_s = float(toe_off_lead_s)
+        if not (math.isfinite(toe_off_lead_fraction) and 0.0 <= toe_off_lead_fraction < 1.0):
+            raise ValueError(f'toe_off_lead_fraction {toe_off_lead_fraction}: expected a '
+                             'number in [0, 1)')
+        self.toe_off_lead_fraction = float(toe_off_lead_fraction)
         if not (math.isfinite(baumgarte_hz) and baumgarte_hz >= 0):
             raise ValueError(f'baumgarte_hz {baumgarte_hz}: expected a finite number >= 0')
         self.ds: DoubleSupportModel = build_double_support(model, foot)
@@ -362,10 +372,9 @@ class DoubleSupportPlant(Plant):
             self.phase = Phase.SINGLE
 
     def _toe_off(self, plan: StepPlan) -> float:
-        """The plan's toe off with ``toe_off_lead_s`` (s), not before the step start."""
-        if self.toe_off_lead_s <= 0:
-            return float(plan.t_toe_off_s)
-        return max(float(plan.t_start_s), float(plan.t_toe_off_s) - self.toe_off_lead_s)
+        """The plan's toe off less the lead (s), not before the step start."""
+        return toe_contact_end_s(plan.t_start_s, plan.t_toe_off_s, self.toe_off_lead_s,
+                                 self.toe_off_lead_fraction)
 
     def _begin_double_support(self, plan: StepPlan | None) -> None:
         # (relative to the flat stance ankle: the heel floor of the frame at the start plus

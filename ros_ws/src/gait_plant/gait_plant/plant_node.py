@@ -101,8 +101,12 @@ from gait_contract.topics import (
 from gait_model.config import ModelConfig
 from gait_model.double_support import (
     FOOT_PARAMETERS,
+    TOE_OFF_LEAD_FRACTION,
+    TOE_OFF_LEAD_FRACTION_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
+    check_toe_off_lead,
+    check_toe_off_lead_fraction,
     foot_geometry,
     heel_rocker_from,
 )
@@ -180,6 +184,7 @@ class PlantNode:
                                                **PlantSettings.PARAMETERS,
                                                'phases': PHASES[0], **FOOT_PARAMETERS,
                                                TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S,
+                                               TOE_OFF_LEAD_FRACTION_KEY: TOE_OFF_LEAD_FRACTION,
                                                **FallLimits.PARAMETERS,
                                                TIMING_KEY: TIMINGS[0],
                                                DEADLINE_KEY: DEFAULT_DEADLINE_S,
@@ -206,12 +211,12 @@ class PlantNode:
         self._pub_diag = None
         if self.phases == DOUBLE_SUPPORT:
             foot = foot_geometry(ctx.parameter, model.params.height_m)
-            lead = float(ctx.parameter(TOE_OFF_LEAD_KEY))
-            if not (math.isfinite(lead) and lead >= 0.0):
-                raise ConfigError(TOE_OFF_LEAD_KEY, lead, 'a finite number >= 0')
+            lead = check_toe_off_lead(ctx.parameter(TOE_OFF_LEAD_KEY))
+            fraction = check_toe_off_lead_fraction(ctx.parameter(TOE_OFF_LEAD_FRACTION_KEY))
             rocker = heel_rocker_from(ctx.parameter, model.params.height_m, foot)
             self.plant = DoubleSupportPlant(model, self.settings, foot=foot,
-                                            toe_off_lead_s=lead, rocker=rocker)
+                                            toe_off_lead_s=lead,
+                                            toe_off_lead_fraction=fraction, rocker=rocker)
             self._pub_diag = ctx.create_publisher(DIAGNOSTICS)
         else:
             self.plant = Plant(model, self.settings)

@@ -7,7 +7,8 @@ plan's ``z0`` to its ``zT`` in its duration (DESIGN section 5), evaluated at ``t
 reordered into anatomical order for the plan's stance leg. With ``phases: double-support``
 each step is referenced in two pieces (``gait_reference.phased``): the cubic Hermite between
 the plan's boundary states during double support (until the plan's toe off, brought forward by
-``mpc.double_support.toe_off_lead_s`` as in the plant and the MPC), then the ballistic step
+``mpc.double_support.toe_off_lead_s`` and ``toe_off_lead_fraction`` as in the plant and the
+MPC: ``gait_model.double_support.toe_contact_end_s``), then the ballistic step
 from there to ``zT``. Nothing is published before the first plan starts or after the last step
 ends. Once it holds every plan the playback announced on ``/gait/ready``, it says it is ready
 there too, having evaluated each step at all of its control ticks at once (a timer that fires
@@ -31,7 +32,14 @@ from gait_contract.schedule import DOUBLE_SUPPORT, PHASES, check_phases, decode_
 from gait_contract.timing import announced_steps, ready_record
 from gait_contract.topics import READY, REFERENCE_SEGMENT_ANGLES, STEP_PLAN
 from gait_model.config import ModelConfig
-from gait_model.double_support import TOE_OFF_LEAD_KEY, TOE_OFF_LEAD_S
+from gait_model.double_support import (
+    TOE_OFF_LEAD_FRACTION,
+    TOE_OFF_LEAD_FRACTION_KEY,
+    TOE_OFF_LEAD_KEY,
+    TOE_OFF_LEAD_S,
+    check_toe_off_lead_fraction,
+    toe_contact_end_s,
+)
 from gait_model.dynamics import linearisation
 from gait_reference.boundary_value import BallisticStep
 from gait_reference.phased import PhasedStep, phased_step
@@ -45,7 +53,8 @@ class ReferenceNode:
     NAME: ClassVar[str] = 'reference'
     PARAMETERS: ClassVar[Mapping[str, Any]] = {**ModelConfig.PARAMETERS, 'rate_hz': 100.0,
                                                'phases': PHASES[0],
-                                               TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S}
+                                               TOE_OFF_LEAD_KEY: TOE_OFF_LEAD_S,
+                                               TOE_OFF_LEAD_FRACTION_KEY: TOE_OFF_LEAD_FRACTION}
 
     def __init__(self, ctx: NodeContext) -> None:
         self._ctx = ctx
@@ -61,6 +70,8 @@ class ReferenceNode:
         if not (np.isfinite(self._lead) and self._lead >= 0.0):
             raise GaitInputError(f'reference {TOE_OFF_LEAD_KEY}={self._lead!r}: expected a '
                                  'finite number >= 0 (s)')
+        self._lead_fraction = check_toe_off_lead_fraction(
+            ctx.parameter(TOE_OFF_LEAD_FRACTION_KEY))
         self._plans: list[StepPlan] = []
         self._starts: list[float] = []
         self._steps: dict[int, BallisticStep | PhasedStep | None] = {}   # by plan index
@@ -118,7 +129,8 @@ class ReferenceNode:
     def _step_for(self, plan: StepPlan) -> BallisticStep | PhasedStep | None:
         if plan.index not in self._steps:
             # single support only: the whole step is ballistic (t_ds = 0)
-            t_ds = (plan.t_toe_off_s - self._lead - plan.t_start_s
+            t_ds = (toe_contact_end_s(plan.t_start_s, plan.t_toe_off_s, self._lead,
+                                      self._lead_fraction) - plan.t_start_s
                     if self.phases == DOUBLE_SUPPORT else 0.0)
             try:
                 step: BallisticStep | PhasedStep | None = phased_step(

@@ -577,7 +577,8 @@ def _phase_run(trial: Path | None, config: BenchConfig) -> _PhaseRun:
     ipopt = settings.replace(solver='ipopt')
     mpc = DoubleSupportMpc(model, ipopt, dss, reference=reference)
     plans = landing_plans(schedule.plans, schedule.hip_velocity, schedule.fd_stance_rates,
-                          mpc.ds)
+                          mpc.ds, toe_off_lead_s=dss.toe_off_lead_s,
+                          toe_off_lead_fraction=dss.toe_off_lead_fraction)
     with record_phase_instances(mpc) as rec:
         loop = simulate_phases(plans, model, ipopt, mpc=mpc)
     own = DoubleSupportMpc(model, settings, dss, ds=mpc.ds, reference=reference)

@@ -285,7 +285,7 @@ SHARED_DOUBLE_SUPPORT_KEYS: tuple[str, ...] = (
     'model.foot_length_m', 'model.toe_reach_fraction', 'model.ankle_height_m',
     'model.heel_rocker_pitch_deg', 'model.heel_rocker_profile',
     'model.heel_rocker_max_rate_deg_s', 'model.heel_slide_m',
-    'mpc.double_support.toe_off_lead_s')
+    'mpc.double_support.toe_off_lead_s', 'mpc.double_support.toe_off_lead_fraction')
 """Parameters several nodes read in double-support mode (the trailing foot, the end of its
 toe contact): the playback's landing plans, the MPC's model, the plant and the reference must
 agree."""
