@@ -14,6 +14,7 @@ from gait_contract.schedule import quantise_plans
 from gait_model.config import ModelConfig
 from gait_mpc.double_support import (
     CLEARANCE_REFERENCE_STEP_S,
+    N_WEIGHTS,
     DoubleSupportMpc,
     DoubleSupportSettings,
     phase_grid,
@@ -165,7 +166,7 @@ def test_toe_clearance_row_bounds_the_toe_in_single_support_only() -> None:
     delta[:3] = 1.0
     p = ocp.layout.params(x0=np.zeros(10), zT=np.zeros(5), dzT=np.zeros(5),
                           h=np.full(n, 0.03), rate_scale=np.zeros(n), delta=delta,
-                          w_prev=np.zeros(6), weights=np.zeros(6), mask=np.zeros(5),
+                          w_prev=np.zeros(6), weights=np.zeros(N_WEIGHTS), mask=np.zeros(5),
                           ref=np.zeros((5, n)), toe=np.array([-0.5, -0.07]))
     g = np.array(ocp.f_g(v, p)).reshape(-1)
     rows = np.flatnonzero(ocp._kinds == 'knot').reshape(n, ocp.N_KNOT_G)[:, 6]

@@ -198,7 +198,7 @@ def test_swing_tracking_weight_and_clearance_settings() -> None:
     untracked = DoubleSupportSettings(tracking_coordinates='alpha1', trunk_tracking_weight=300.0)
     assert untracked.tracking_weights[0] == 0.0          # psi not tracked: stays off
     for name in ('swing_tracking_weight', 'clearance_m', 'toe_off_lead_s',
-                 'trunk_tracking_weight', 'torque_rate_weight'):
+                 'trunk_tracking_weight', 'torque_rate_weight', 'acceleration_weight'):
         with pytest.raises(ConfigError, match=name):
             DoubleSupportSettings(**{name: -1.0})
     for bad in (0.0, 1.5, float('nan')):

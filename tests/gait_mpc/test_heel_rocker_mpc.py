@@ -12,6 +12,7 @@ from gait_contract.errors import ConfigError
 from gait_model.config import ModelConfig
 from gait_model.double_support import HEEL_ROCKER_KEY, HEEL_ROCKER_PROFILE_KEY, HEEL_SLIDE_KEY
 from gait_mpc.double_support import (
+    N_WEIGHTS,
     DoubleSupportMpc,
     DoubleSupportSettings,
     phase_target,
@@ -95,7 +96,7 @@ def test_off_gives_the_parameters_and_bounds_of_the_pinned_ocp(step) -> None:
     lay = mpc.ocp.layout
     p, n = seen['p'], lay.knots
     off = lay.knot_toe_offset
-    assert off == 20 + 3 * n + 6 + 6 + 5 + 5 * n + 2                   # appended at the end
+    assert off == 20 + 3 * n + 6 + N_WEIGHTS + 5 + 5 * n + 2           # appended at the end
     assert np.array_equal(p[off - 2:off], mpc.toe)
     knot = p[off:].reshape(n + 1, 6)
     assert np.array_equal(knot[:, :2], np.tile(mpc.toe, (n + 1, 1)))

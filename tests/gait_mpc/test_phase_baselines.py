@@ -12,6 +12,7 @@ from gait_model.config import ModelConfig
 from gait_mpc import phase_baselines as pb
 from gait_mpc.baselines import agreement
 from gait_mpc.double_support import (
+    N_WEIGHTS,
     DoubleSupportMpc,
     DoubleSupportSettings,
     boundary_reference,
@@ -148,6 +149,31 @@ def test_three_formulations_are_one_function(walk, formulations):
         assert len(set(flags.values())) == 1, values
         feasible.append(not flags['ours'])
     assert feasible[0] and not any(feasible[1:])  # the check can fail both ways
+
+
+def test_the_acceleration_cost_is_the_same_term_in_all_three(walk, formulations):
+    """``acceleration_weight`` adds ``w sum_k h_k |joint accelerations_k|^2`` to every
+    formulation's cost (oracle: the joints' accelerations written out in numpy)."""
+    mpc, instances, _ = walk
+    inst = _pick(instances, True)
+    assert inst.weights.size == N_WEIGHTS
+    assert inst.weights[6] == DoubleSupportSettings().acceleration_weight > 0   # the default
+    w_acc = 2e-3
+    none, heavy = (dataclasses.replace(inst, weights=np.concatenate([inst.weights[:6], [w]]))
+                   for w in (0.0, w_acc))
+    none, heavy = (dataclasses.replace(i, args=i.arguments(mpc.ocp))     # (ours reads args)
+                   for i in (none, heavy))
+    rng = np.random.default_rng(3)
+    a = rng.normal(0.0, 20.0, (KNOTS, 5))
+    traj = pb.phase_rollout(mpc.ds, inst, a, rng.normal(0.0, 30.0, KNOTS),
+                            rng.normal(0.0, 3.0, KNOTS))
+    hips = a[:, 1:3] - a[:, [0]]
+    knees = a[:, 1:3] - a[:, 3:5]
+    extra = w_acc * float(np.sum(inst.h * (np.sum(hips ** 2, 1) + np.sum(knees ** 2, 1))))
+    assert extra > 1.0
+    for name, f in formulations.items():
+        plain, heavier = f.evaluate(none, traj)[0], f.evaluate(heavy, traj)[0]
+        assert heavier - plain == pytest.approx(extra, rel=1e-9), name
 
 
 @pytest.mark.parametrize('phase', ['double_support', 'single_support'])

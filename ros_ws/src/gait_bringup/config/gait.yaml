@@ -121,11 +121,12 @@ mpc:
         regularisation: 0.0001
         tracking_weight: 3000.0
         tracking_coordinates: psi,alpha1
-        swing_tracking_weight: 300.0   # with the rocker (leave one subject out, docs/speeds.md session 10); 1000 pinned
+        swing_tracking_weight: 300.0   # with the rocker (leave one subject out, docs/speeds.md sessions 10 and 15)
         swing_fraction: 0.75
         stance_delay: 0.2
-        trunk_tracking_weight: 300.0
+        trunk_tracking_weight: 1000.0
         torque_rate_weight: 0.45   # this mode's torque-rate weight (leave one subject out, docs/speeds.md session 12); 0 = mpc.weights.torque_rate
+        acceleration_weight: 0.0005   # hips' and knees' angular accelerations in the cost (smoothness; leave one subject out, docs/speeds.md session 15); 0 = none
         clearance_m: 0.115
         clearance_span: contact_end   # experimental (docs/speeds.md, session 9): contact_end or step
         clearance_point: ankle   # experimental: ankle or toe (a foot held swing_foot_angle_deg)

@@ -25,7 +25,8 @@ part of the step). Every interval: the stance-ankle reaction ``R1 = M (a_com + g
 compressive with friction, torque bounds (6 torques, ankles with plantarflexion ``P < 0``,
 ``torque_bounds6``); every knot: knee and hip range. Cost as
 ``gait_mpc.ocp`` (effort, torque rate, terminal angle and rate, optional tracking), with the
-trailing ankle torque in the effort and rate terms.
+trailing ankle torque in the effort and rate terms, plus the joints' angular accelerations
+(``acceleration_terms``, weight ``DoubleSupportSettings.acceleration_weight``).
 
 ``DoubleSupportMpc.solve(t_s, x, plan)`` mirrors ``EndpointMpc.solve`` and returns its
 ``SolveResult`` (``w`` includes ``P2`` in double support). ``simulate_phases`` is the closed
@@ -115,8 +116,10 @@ from gait_plant.integrator import FastFunction
 
 __all__ = [
     'LANDINGS',
+    'N_WEIGHTS',
     'STANCE_DELAY',
     'TARGETS',
+    'acceleration_terms',
     'boundary_reference',
     'captured_boundary_plans',
     'DoubleSupportMpc',
@@ -256,8 +259,8 @@ class DoubleSupportSettings:
     """Weight (>= 0, per s and rad^2) of tracking the reference on the swing thigh
     ``alpha2`` (overrides ``tracking_weight`` there); 0 = as ``tracking_coordinates``.
     Default 300, with the heel rocker's 10 deg (leave one subject out over a pitch x weight
-    grid, ``docs/speeds.md`` session 10; 1e3 with the pinned stance ankle and
-    ``swing_fraction`` 0.75: leave-one-out, ``docs/double_support.md``)."""
+    grid, ``docs/speeds.md`` session 10; kept by session 15's grid with the acceleration
+    cost)."""
     swing_fraction: float = field(
         default=0.75, metadata=_key('mpc.double_support.swing_fraction'))
     """``boundary_reference``'s ``swing_fraction`` (0 < f <= 1): the swing thigh's reference
@@ -270,16 +273,24 @@ class DoubleSupportSettings:
     stays at its heel-strike angle for this fraction of the step (loading response: the
     captured stance foot still slides), default 0.2 (leave-one-out)."""
     trunk_tracking_weight: float = field(
-        default=300.0, metadata=_key('mpc.double_support.trunk_tracking_weight'))
+        default=1000.0, metadata=_key('mpc.double_support.trunk_tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the reference on the trunk ``psi``
     (overrides ``tracking_weight`` there if ``psi`` is tracked); 0 = ``tracking_weight``.
-    Default 300 (leave-one-out)."""
+    Default 1000, with ``acceleration_weight`` 0.0005 (leave one subject out over every
+    shared walk, ``docs/speeds.md`` session 15; 300 before)."""
     torque_rate_weight: float = field(
         default=0.45, metadata=_key('mpc.double_support.torque_rate_weight'))
     """Weight (>= 0) of the torque-rate term in this mode, replacing
     ``MpcSettings.w_torque_rate`` (``mpc.weights.torque_rate``, the seed mode's 0.3); 0 = that
     one. Default 0.45 (leave one subject out over the ten shared walks, docs/speeds.md
     session 12: every subject's fold picks it)."""
+    acceleration_weight: float = field(
+        default=0.0005, metadata=_key('mpc.double_support.acceleration_weight'))
+    """Weight (>= 0, per s and (rad/s^2)^2) of the joints' angular accelerations in the cost
+    (``acceleration_terms``, hips and knees: smoothness, the integral of their squares over
+    the horizon); 0 = none. Default 0.0005 (leave one subject out over every shared walk, the
+    ten of ``cmu/`` and ``cmu_speeds/``, the three C3D walks and the bundled gait, with the
+    swing-thigh and trunk weights, ``docs/speeds.md`` session 15)."""
     clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
     """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
     ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out). With
@@ -375,7 +386,8 @@ class DoubleSupportSettings:
         for name in ('heel_tolerance_m', 'regularisation', 'foot_length_m', 'ankle_height_m',
                      'toe_reach', 'tracking_weight', 'swing_tracking_weight', 'clearance_m',
                      'toe_off_lead_s', 'trunk_tracking_weight',
-                     'clearance_duration_exponent', 'torque_rate_weight'):
+                     'clearance_duration_exponent', 'torque_rate_weight',
+                     'acceleration_weight'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
@@ -600,6 +612,21 @@ def torque_bounds6(settings: MpcSettings) -> tuple[tuple[float, ...], tuple[floa
     lo_a, hi_a = -settings.ankle_plantarflexion_nm, settings.ankle_dorsiflexion_nm
     return (*lo[:4], lo_a, lo_a), (*hi[:4], hi_a, hi_a)
 
+N_WEIGHTS = 7
+"""Entries of the OCP's weight parameter, in order: effort, torque rate, terminal angle,
+terminal rate, tracking, regularisation, acceleration (``PhaseLayout.params``)."""
+
+
+def acceleration_terms(a: Any) -> Any:
+    """The angular accelerations the smoothness cost weighs, from the coordinates' ``a``.
+
+    ``a`` = ``[psi'', alpha1'', alpha2'', beta1'', beta2'']`` (rad/s^2, the OCP's decision
+    accelerations). Returned: the joints' ``[hip1, hip2, knee1, knee2]`` accelerations, hip
+    ``alpha_i'' - psi''`` and knee ``alpha_i'' - beta_i''`` (rad/s^2; CasADi SX or MX).
+    """
+    return ca.vertcat(a[1] - a[0], a[2] - a[0], a[1] - a[3], a[2] - a[4])
+
+
 @dataclass(frozen=True)
 class PhaseLayout:
     """Decision and parameter vectors of ``PhaseOcp``.
@@ -639,14 +666,14 @@ class PhaseLayout:
         return np.concatenate([np.hstack([xs[:-1], us]).reshape(-1), xs[-1]])
 
     # parameters: x0 (10) zT (5) dzT (5) h (N) rate_scale (N) delta (N) w_prev (6)
-    # weights (6: eff, rate, tz, tdz, tr, reg) mask (5) ref (5N) toe (2)
+    # weights (N_WEIGHTS: eff, rate, tz, tdz, tr, reg, acc) mask (5) ref (5N) toe (2)
     # knot toes (6 (N+1): per knot 0..N the toe point, its rate and acceleration relative to
     # the moving stance ankle; used with a heel rocker only)
     @property
     def n_p(self) -> int:
         """Length of the parameter vector."""
         n = self.knots
-        return 20 + 3 * n + 6 + 6 + 5 + 5 * n + 2 + 6 * (n + 1)
+        return 20 + 3 * n + 6 + N_WEIGHTS + 5 + 5 * n + 2 + 6 * (n + 1)
 
     @property
     def knot_toe_offset(self) -> int:
@@ -722,15 +749,16 @@ class PhaseOcp:
         rate_scale = p[o + n:o + 2 * n]
         delta = p[o + 2 * n:o + 3 * n]
         o += 3 * n + 6
-        wts = p[o:o + 6]
-        mask = p[o + 6:o + 11]
-        ref = ca.reshape(p[o + 11:o + 11 + 5 * n], 5, n)
-        toe = p[o + 11 + 5 * n:o + 13 + 5 * n]
+        wts = p[o:o + N_WEIGHTS]
+        o += N_WEIGHTS
+        mask = p[o:o + 5]
+        ref = ca.reshape(p[o + 5:o + 5 + 5 * n], 5, n)
+        toe = p[o + 5 + 5 * n:o + 7 + 5 * n]
         ok = lay.knot_toe_offset
         knot_toe = ca.reshape(p[ok:ok + 6 * (n + 1)], 6, n + 1)
         self.moving = moving = self.ds_settings.heel_rocker_pitch_deg > 0.0
         """The stance ankle rolls on the heel (the knot toes are used)."""
-        w_eff, w_rate, w_tz, w_tdz, w_tr, w_reg = (wts[i] for i in range(6))
+        w_eff, w_rate, w_tz, w_tdz, w_tr, w_reg, w_acc = (wts[i] for i in range(N_WEIGHTS))
         cinv = ca.DM(self.cinv)
         sx, su = lay.NXS, lay.NUS
 
@@ -811,9 +839,12 @@ class PhaseOcp:
             cost += w_rate * rate_scale[k] * ca.sumsqr(w - wp)
             cost += w_reg * (1 - dk) * ca.sumsqr(u[_NZ:])
             cost += w_tr * hk * ca.sumsqr(mask * (x1[:_NZ] - ref[:, k]))
+            acc = acceleration_terms(a)
+            cost += w_acc * hk * ca.sumsqr(acc)
             res += [ca.sqrt(w_eff * hk) * w, ca.sqrt(w_rate * rate_scale[k]) * (w - wp),
                     ca.sqrt(w_reg * (1 - dk)) * u[_NZ:],
-                    ca.sqrt(w_tr * hk) * mask * (x1[:_NZ] - ref[:, k])]
+                    ca.sqrt(w_tr * hk) * mask * (x1[:_NZ] - ref[:, k]),
+                    ca.sqrt(w_acc * hk) * acc]
         xN = state(n)
         zN, dzN = xN[:_NZ], RATE_SCALE * xN[_NZ:2 * _NZ]
         cost += w_tz * ca.sumsqr(zN - zT) + w_tdz * ca.sumsqr(dzN - dzT)
@@ -1170,7 +1201,8 @@ class DoubleSupportMpc(Presolving):
             ref = np.asarray(self.reference(t_s + tau, plan), dtype=float).T
         rate_weight = self.ds_settings.torque_rate_weight or s.w_torque_rate
         weights = np.array([s.w_effort, rate_weight, s.w_terminal_angle, s.w_terminal_rate,
-                            w_track, self.ds_settings.regularisation])
+                            w_track, self.ds_settings.regularisation,
+                            self.ds_settings.acceleration_weight])
         knot_toe = None
         if self.rocker.active:
             knot_toe = self.knot_toes(np.concatenate([[t_s], t_s + tau]), h)

@@ -86,7 +86,14 @@ from gait_mpc.baselines import (
     _TimedSolver,
     _violation,
 )
-from gait_mpc.double_support import LAM_SCALE, DoubleSupportMpc, PhaseLayout, PhaseOcp
+from gait_mpc.double_support import (
+    LAM_SCALE,
+    N_WEIGHTS,
+    DoubleSupportMpc,
+    PhaseLayout,
+    PhaseOcp,
+    acceleration_terms,
+)
 from gait_mpc.ocp import ACC_SCALE, RATE_SCALE
 
 __all__ = [
@@ -150,7 +157,8 @@ class PhaseInstance:
     delta: NDArray[np.float64]
     """Phase flag per interval (1 = double support), shape (N,)."""
     weights: NDArray[np.float64]
-    """``[effort, torque_rate, terminal_angle, terminal_rate, tracking, regularisation]``."""
+    """``[effort, torque_rate, terminal_angle, terminal_rate, tracking, regularisation,
+    acceleration]`` (``gait_mpc.double_support.N_WEIGHTS``)."""
     mask: NDArray[np.float64]
     """Per-coordinate tracking factor (``sqrt`` of the weight share), shape (5,)."""
     ref: NDArray[np.float64]
@@ -218,6 +226,7 @@ class PhaseInstance:
         x = np.concatenate([x0[:_NZ], RATE_SCALE * x0[_NZ:2 * _NZ]])
         w_prev = x0[2 * _NZ:] * scale
         o = 20 + 3 * n + N_INPUTS
+        om = o + N_WEIGHTS
         kinds = ocp._kinds
         lbg, ubg = a['lbg'], a['ubg']
         tq = kinds == 'torque'
@@ -237,9 +246,9 @@ class PhaseInstance:
         return cls(
             knots=n, x=x, w_prev=w_prev, zT=p[10:15].copy(), dzT=p[15:20].copy(),
             h=p[20:20 + n].copy(), rate_scale=p[20 + n:20 + 2 * n].copy(),
-            delta=p[20 + 2 * n:20 + 3 * n].copy(), weights=p[o:o + 6].copy(),
-            mask=p[o + 6:o + 11].copy(), ref=p[o + 11:o + 11 + 5 * n].reshape(n, _NZ).copy(),
-            toe=p[o + 11 + 5 * n:o + 13 + 5 * n].copy(), torque_scale=scale,
+            delta=p[20 + 2 * n:20 + 3 * n].copy(), weights=p[o:o + N_WEIGHTS].copy(),
+            mask=p[om:om + 5].copy(), ref=p[om + 5:om + 5 + 5 * n].reshape(n, _NZ).copy(),
+            toe=p[om + 5 + 5 * n:om + 7 + 5 * n].copy(), torque_scale=scale,
             torque_lo=lbg[tq][:N_INPUTS] * scale, torque_hi=ubg[tq][:N_INPUTS] * scale,
             contact=contact, stance_unilateral=bool(np.all(sf_lo == 0.0)),
             knee=(float(knot_lo[0, 2]), float(knot_hi[0, 2])),
@@ -444,7 +453,7 @@ class PhaseTextbookIpopt(_TextbookNlp):
         f_sw = ds.model.f_swing_ankle
         zT, dzT = S.sym('zT', _NZ), S.sym('dzT', _NZ)
         h, rate, delta = S.sym('h', n), S.sym('rate', n), S.sym('delta', n)
-        w_prev, wts = S.sym('w_prev', N_INPUTS), S.sym('weights', 6)
+        w_prev, wts = S.sym('w_prev', N_INPUTS), S.sym('weights', N_WEIGHTS)
         mask, ref = S.sym('mask', _NZ), S.sym('ref', _NZ, n)
         toe, scale = S.sym('toe', 2), S.sym('scale', N_INPUTS)
         params = [zT, dzT, h, rate, delta, w_prev, wts, mask, ca.vec(ref), toe, scale]
@@ -453,7 +462,7 @@ class PhaseTextbookIpopt(_TextbookNlp):
         A = [S.sym(f'a_{k}', _NZ) for k in range(n)]
         LAM = [S.sym(f'lam_{k}') for k in range(n)]
         P2 = [S.sym(f'P2_{k}') for k in range(n)]
-        w_eff, w_rate, w_tz, w_tdz, w_tr, w_reg = (wts[i] for i in range(6))
+        w_eff, w_rate, w_tz, w_tdz, w_tr, w_reg, w_acc = (wts[i] for i in range(N_WEIGHTS))
         x: list[Any] = []
         g: list[Any] = []
         kinds: list[str] = []
@@ -484,6 +493,7 @@ class PhaseTextbookIpopt(_TextbookNlp):
             cost += w_rate * rate[k] * ca.sumsqr((tau - previous) / scale)
             cost += w_reg * (1 - d) * ((LAM[k] / LAM_SCALE) ** 2 + (P2[k] / scale[5]) ** 2)
             cost += w_tr * h[k] * ca.sumsqr(mask * (z1 - ref[:, k]))
+            cost += w_acc * h[k] * ca.sumsqr(acceleration_terms(A[k]))
             previous = tau
         x += [Z[n], DZ[n]]
         cost += w_tz * ca.sumsqr(Z[n] - zT) + w_tdz * ca.sumsqr(DZ[n] - dzT)
@@ -582,7 +592,7 @@ class PhaseDoMpcBaseline:
         for name, size in (('h', 1), ('rate', 1), ('delta', 1), ('contact', 1),
                            ('ref', _NZ), ('low', 1)):
             m.set_variable('_tvp', name, (size, 1))
-        for name, size in (('zT', _NZ), ('dzT', _NZ), ('weights', 6), ('mask', _NZ),
+        for name, size in (('zT', _NZ), ('dzT', _NZ), ('weights', N_WEIGHTS), ('mask', _NZ),
                            ('toe', 2), ('ranges', 4), ('tau_lo', N_INPUTS),
                            ('tau_hi', N_INPUTS), ('scale', N_INPUTS), ('unilateral', 1)):
             m.set_variable('_p', name, (size, 1))  # ranges: knee lo, hi, hip lo, hi
@@ -619,7 +629,8 @@ class PhaseDoMpcBaseline:
         lterm = (wts[0] * h * ca.sumsqr(tau / scale)
                  + wts[1] * tvp['rate'] * ca.sumsqr((tau - wp) / scale)
                  + wts[5] * (1 - d) * ((u['lam'] / LAM_SCALE) ** 2 + (u['P2'] / scale[5]) ** 2)
-                 + wts[4] * h * ca.sumsqr(par['mask'] * (z1 - tvp['ref'])))
+                 + wts[4] * h * ca.sumsqr(par['mask'] * (z1 - tvp['ref']))
+                 + wts[6] * h * ca.sumsqr(acceleration_terms(u['a'])))
         mterm = wts[2] * ca.sumsqr(z - par['zT']) + wts[3] * ca.sumsqr(dz - par['dzT'])
         mpc.set_objective(lterm=lterm, mterm=mterm)
         mpc.set_rterm(a=np.zeros((_NZ, 1)), lam=0.0, P2=0.0)
