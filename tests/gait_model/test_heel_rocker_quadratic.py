@@ -291,3 +291,14 @@ def test_landing_plans_land_rolling_with_a_quadratic_rocker() -> None:
                 zT = relabel(np.asarray(plan.zT))
                 assert abs(float(dsm.f_constraint_rate_moving(
                     zT, relabel(plan.dzT), dsm.toe_point(zT), -v1))) < 1e-10
+    # a lead that scales with the double support: the roll's window ends 0.01 s + 40 % of
+    # each double support before its toe off (the oracle: that window written out)
+    scaled = landing_plans(*args, mode='fd', rocker=r, toe_off_lead_s=0.01,
+                           toe_off_lead_fraction=0.4)
+    for k, plan in enumerate(scaled):
+        t0, toe = plan.t_start_s, plan.t_toe_off_s
+        v = r.offset(t0, t0, toe - 0.01 - 0.4 * (toe - t0))[1][0]
+        z0 = np.asarray(plan.z0)
+        assert abs(float(dsm.f_constraint_rate_moving(
+            z0, plan.dz0, dsm.toe_point(z0), -v))) < 1e-10
+        assert np.max(np.abs(plan.dz0 - plans[k].dz0)) > 1e-4   # not the fixed lead's

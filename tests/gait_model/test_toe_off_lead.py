@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
 import pytest
 
 from gait_contract.errors import ConfigError
@@ -13,11 +12,8 @@ from gait_model.double_support import (
     TOE_OFF_LEAD_FRACTION_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
-    build_double_support,
     check_toe_off_lead,
     check_toe_off_lead_fraction,
-    heel_rocker,
-    landing_plans,
     toe_contact_end_s,
 )
 
@@ -50,27 +46,3 @@ def test_the_lead_parameters_are_checked() -> None:
         with pytest.raises(ConfigError, match=TOE_OFF_LEAD_FRACTION_KEY):
             check_toe_off_lead_fraction(bad)
 
-
-def test_landing_plans_roll_until_the_contact_end_with_a_fraction() -> None:
-    """A quadratic roll lands at the rate of its window, heel strike to the contact end."""
-    from gait_mocap.playback import load_schedule
-    from gait_model.config import ModelConfig
-
-    config = ModelConfig()
-    params = config.parameters()
-    dsm = build_double_support(config.build())
-    _, _, sch = load_schedule(None, steps=3, thigh_length_m=params.La, shin_length_m=params.Lb)
-    args = (sch.plans, sch.hip_velocity, sch.fd_stance_rates, dsm)
-    r = heel_rocker(10.0, params.height_m, dsm.foot, profile='quadratic')
-    fixed = landing_plans(*args, mode='fd', rocker=r, toe_off_lead_s=0.06,
-                          toe_off_lead_fraction=0.0)
-    scaled = landing_plans(*args, mode='fd', rocker=r, toe_off_lead_s=0.01,
-                           toe_off_lead_fraction=0.4)
-    for k, plan in enumerate(scaled):
-        t0, toe = plan.t_start_s, plan.t_toe_off_s
-        # the oracle: the roll's window written out, 0.01 s + 40 % of this double support
-        v = r.offset(t0, t0, toe - 0.01 - 0.4 * (toe - t0))[1][0]
-        z0 = np.asarray(plan.z0)
-        assert abs(float(dsm.f_constraint_rate_moving(
-            z0, plan.dz0, dsm.toe_point(z0), -v))) < 1e-10
-        assert np.max(np.abs(plan.dz0 - fixed[k].dz0)) > 1e-4   # not the fixed lead's
