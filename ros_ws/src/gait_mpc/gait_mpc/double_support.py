@@ -1168,12 +1168,11 @@ class DoubleSupportMpc(Presolving):
         x = np.asarray(x, dtype=float).reshape(-1)
         if x.size != STATE_DIM or not np.all(np.isfinite(x)):
             raise ValueError('state must be 10 finite values [z, dz]')
-        if self.ds_settings.toe_off_lead_s > 0 or self.ds_settings.toe_off_lead_fraction > 0:
-            given, led = self._led
-            if plan is not given:   # (the same plan object on every tick of a step)
-                led = dataclasses.replace(plan, t_toe_off_s=self.contact_end_s(plan))
-                self._led = (plan, led)
-            plan = led
+        given, led = self._led
+        if plan is not given:   # (the same plan object on every tick of a step)
+            led = dataclasses.replace(plan, t_toe_off_s=self.contact_end_s(plan))
+            self._led = (plan, led)
+        plan = led
         if plan.index != self._step:
             self._new_step(x, plan, t_s)
         remaining = plan.t_end_s - t_s

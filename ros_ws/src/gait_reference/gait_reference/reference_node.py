@@ -37,6 +37,7 @@ from gait_model.double_support import (
     TOE_OFF_LEAD_FRACTION_KEY,
     TOE_OFF_LEAD_KEY,
     TOE_OFF_LEAD_S,
+    check_toe_off_lead,
     check_toe_off_lead_fraction,
     toe_contact_end_s,
 )
@@ -66,10 +67,7 @@ class ReferenceNode:
         if not np.isfinite(rate) or rate <= 0.0:
             raise GaitInputError(f'reference rate_hz={rate!r}: expected a positive rate (Hz)')
         self.phases = check_phases(ctx.parameter('phases'))
-        self._lead = float(ctx.parameter(TOE_OFF_LEAD_KEY))
-        if not (np.isfinite(self._lead) and self._lead >= 0.0):
-            raise GaitInputError(f'reference {TOE_OFF_LEAD_KEY}={self._lead!r}: expected a '
-                                 'finite number >= 0 (s)')
+        self._lead = check_toe_off_lead(ctx.parameter(TOE_OFF_LEAD_KEY))
         self._lead_fraction = check_toe_off_lead_fraction(
             ctx.parameter(TOE_OFF_LEAD_FRACTION_KEY))
         self._plans: list[StepPlan] = []
