@@ -15,6 +15,7 @@ from gait_contract.schedule import quantise_plans
 from gait_model.config import ModelConfig
 from gait_model.dynamics import relabel
 from gait_mpc.double_support import (
+    CLEARANCE_REFERENCE_STEP_S,
     TOE_OFF_RESTART_STEPS,
     DoubleSupportMpc,
     DoubleSupportSettings,
@@ -239,6 +240,40 @@ def test_this_modes_torque_rate_weight_replaces_the_seed_modes(monkeypatch) -> N
         with pytest.raises(_CapturedError):
             mpc.solve(plan.t_start_s, np.concatenate([plan.z0, plan.dz0]), plan)
     assert seen == [0.45, SETTINGS.w_torque_rate, 1.5]
+
+
+def test_the_smoothness_weight_scales_with_the_step_duration(monkeypatch) -> None:
+    """The OCP's acceleration weight is ``acceleration_weight (T / T_ref)^k`` for a step of
+    ``T`` s (``k`` = ``acceleration_duration_exponent``, default 4; 0: the same on every
+    step)."""
+    model = CONFIG.build()
+    mpc = DoubleSupportMpc(model, SETTINGS)
+    plan = quantise_plans(cases.landing_plans_of(cases.default_gait_schedule(), mpc),
+                          SETTINGS.rate_hz)[0]
+    seen = []
+
+    def params(self, **kw):   # (the weights the control step would solve with; no solve)
+        seen.append(kw['weights'][6])
+        raise _CapturedError
+
+    monkeypatch.setattr(type(mpc.ocp.layout), 'params', params)
+    x = np.concatenate([plan.z0, plan.dz0])
+    w = DoubleSupportSettings().acceleration_weight
+    T_ref = CLEARANCE_REFERENCE_STEP_S
+    assert DoubleSupportSettings().acceleration_duration_exponent == 4.0
+    for k in (0.0, 1.5, 4.0):
+        want = []
+        for T in (0.8 * T_ref, T_ref, 1.4 * T_ref):
+            mpc.ds_settings = DoubleSupportSettings(acceleration_duration_exponent=k)
+            mpc.reset()
+            with pytest.raises(_CapturedError):
+                mpc.solve(plan.t_start_s, x, dataclasses.replace(plan, duration_s=T))
+            want.append(w * (T / T_ref) ** k)
+        np.testing.assert_allclose(seen[-3:], want, rtol=1e-12)
+    assert seen[:3] == [w] * 3 and seen[-1] > 3.5 * w
+    with pytest.raises(ConfigError, match='acceleration_duration_exponent'):
+        DoubleSupportSettings(acceleration_duration_exponent=-1.0)
+    assert 'mpc.double_support.acceleration_duration_exponent' in DoubleSupportSettings.PARAMETERS
 
 
 def test_tracking_pulls_the_prediction_to_the_reference(walk) -> None:

@@ -157,7 +157,10 @@ def test_the_acceleration_cost_is_the_same_term_in_all_three(walk, formulations)
     mpc, instances, _ = walk
     inst = _pick(instances, True)
     assert inst.weights.size == N_WEIGHTS
-    assert inst.weights[6] == DoubleSupportSettings().acceleration_weight > 0   # the default
+    plan = walk[2].loop.plans[0]
+    assert mpc.acceleration_weight(plan) > 0   # the default, scaled by the step duration
+    assert inst.weights[6] == pytest.approx(mpc.acceleration_weight(plan), rel=1e-12)
+    assert mpc.acceleration_weight(plan) != DoubleSupportSettings().acceleration_weight
     w_acc = 2e-3
     none, heavy = (dataclasses.replace(inst, weights=np.concatenate([inst.weights[:6], [w]]))
                    for w in (0.0, w_acc))

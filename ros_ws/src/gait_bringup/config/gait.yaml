@@ -121,12 +121,13 @@ mpc:
         regularisation: 0.0001
         tracking_weight: 3000.0
         tracking_coordinates: psi,alpha1
-        swing_tracking_weight: 300.0   # with the rocker (leave one subject out, docs/speeds.md sessions 10 and 15)
+        swing_tracking_weight: 600.0   # leave one subject out over every shared walk (docs/speeds.md session 16)
         swing_fraction: 0.75
         stance_delay: 0.2
         trunk_tracking_weight: 1000.0
         torque_rate_weight: 0.45   # this mode's torque-rate weight (leave one subject out, docs/speeds.md session 12); 0 = mpc.weights.torque_rate
-        acceleration_weight: 0.0005   # hips' and knees' angular accelerations in the cost (smoothness; leave one subject out, docs/speeds.md session 15); 0 = none
+        acceleration_weight: 0.0015   # hips' and knees' angular accelerations in the cost (smoothness) for a 0.55 s step (leave one subject out, docs/speeds.md session 16); 0 = none
+        acceleration_duration_exponent: 4.0   # the smoothness weight x (step / 0.55 s)^k: slow steps smoother (3 = the same cost for the same shape in the step's own time); 0 = the same weight on every step
         clearance_m: 0.115
         clearance_span: contact_end   # experimental (docs/speeds.md, session 9): contact_end or step
         clearance_point: ankle   # experimental: ankle or toe (a foot held swing_foot_angle_deg)

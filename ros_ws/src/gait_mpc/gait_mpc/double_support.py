@@ -179,7 +179,8 @@ CLEARANCE_POINTS: tuple[str, ...] = ('ankle', 'toe')
 """Values of ``DoubleSupportSettings.clearance_point``."""
 CLEARANCE_REFERENCE_STEP_S = 0.55
 """Step duration (s) at which ``clearance_m`` is the lift whatever
-``clearance_duration_exponent`` (about the mean step of the six walks of normal pace the
+``clearance_duration_exponent``, and ``acceleration_weight`` the smoothness weight whatever
+``acceleration_duration_exponent`` (about the mean step of the six walks of normal pace the
 defaults were chosen on, 0.45-0.62 s)."""
 
 
@@ -255,12 +256,11 @@ class DoubleSupportSettings:
         metadata=_key('mpc.double_support.tracking_coordinates'))
     """Comma-separated names from ``gait_contract.joints.COORDINATES``."""
     swing_tracking_weight: float = field(
-        default=300.0, metadata=_key('mpc.double_support.swing_tracking_weight'))
+        default=600.0, metadata=_key('mpc.double_support.swing_tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the reference on the swing thigh
     ``alpha2`` (overrides ``tracking_weight`` there); 0 = as ``tracking_coordinates``.
-    Default 300, with the heel rocker's 10 deg (leave one subject out over a pitch x weight
-    grid, ``docs/speeds.md`` session 10; kept by session 15's grid with the acceleration
-    cost)."""
+    Default 600, with the smoothness weight scaled by the step duration (leave one subject
+    out over every shared walk, ``docs/speeds.md`` session 16; 300 before)."""
     swing_fraction: float = field(
         default=0.75, metadata=_key('mpc.double_support.swing_fraction'))
     """``boundary_reference``'s ``swing_fraction`` (0 < f <= 1): the swing thigh's reference
@@ -285,12 +285,22 @@ class DoubleSupportSettings:
     one. Default 0.45 (leave one subject out over the ten shared walks, docs/speeds.md
     session 12: every subject's fold picks it)."""
     acceleration_weight: float = field(
-        default=0.0005, metadata=_key('mpc.double_support.acceleration_weight'))
+        default=0.0015, metadata=_key('mpc.double_support.acceleration_weight'))
     """Weight (>= 0, per s and (rad/s^2)^2) of the joints' angular accelerations in the cost
     (``acceleration_terms``, hips and knees: smoothness, the integral of their squares over
-    the horizon); 0 = none. Default 0.0005 (leave one subject out over every shared walk, the
+    the horizon) for a step of ``CLEARANCE_REFERENCE_STEP_S``; 0 = none. Default 0.0015 with
+    ``acceleration_duration_exponent`` 4 (leave one subject out over every shared walk, the
     ten of ``cmu/`` and ``cmu_speeds/``, the three C3D walks and the bundled gait, with the
-    swing-thigh and trunk weights, ``docs/speeds.md`` session 15)."""
+    swing-thigh weight, ``docs/speeds.md`` session 16; 0.0005 on every step before)."""
+    acceleration_duration_exponent: float = field(
+        default=4.0, metadata=_key('mpc.double_support.acceleration_duration_exponent'))
+    """``k`` (>= 0) of the smoothness weight's dependence on the step duration ``T``: the
+    weight is ``acceleration_weight (T / CLEARANCE_REFERENCE_STEP_S)^k``. At ``k = 3`` the
+    term is the same for the same motion in the step's own time ``s = t / T``
+    (``int |d^2q/ds^2|^2 ds = T^3 int |q''|^2 dt``), so a slower step pays as much for the
+    same shape; larger ``k`` smooths slow steps more and fast ones less. Default 4 (every
+    fold of leave one subject out picks 4, ``docs/speeds.md`` session 16); 0 = the same
+    weight on every step."""
     clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
     """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
     ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out). With
@@ -387,7 +397,7 @@ class DoubleSupportSettings:
                      'toe_reach', 'tracking_weight', 'swing_tracking_weight', 'clearance_m',
                      'toe_off_lead_s', 'trunk_tracking_weight',
                      'clearance_duration_exponent', 'torque_rate_weight',
-                     'acceleration_weight'):
+                     'acceleration_weight', 'acceleration_duration_exponent'):
             v = getattr(self, name)
             if not (math.isfinite(v) and v >= 0):
                 raise ConfigError(key[name], v, 'a finite number >= 0')
@@ -1091,6 +1101,19 @@ class DoubleSupportMpc(Presolving):
         db = self.rocker.offset(t0, t0, t_flat)[1][0]
         return db if np.any(db != 0.0) else None
 
+    def acceleration_weight(self, plan: StepPlan) -> float:
+        """The smoothness weight (per s and (rad/s^2)^2) of ``plan``'s step.
+
+        ``acceleration_weight (T / CLEARANCE_REFERENCE_STEP_S)^acceleration_duration_exponent``,
+        ``T`` the plan's duration (s).
+        """
+        dss = self.ds_settings
+        w = dss.acceleration_weight
+        if dss.acceleration_duration_exponent > 0:
+            w *= (max(plan.duration_s, 1e-9) / CLEARANCE_REFERENCE_STEP_S) ** \
+                dss.acceleration_duration_exponent
+        return w
+
     def contact_end_s(self, plan: StepPlan) -> float:
         """When ``plan``'s toe contact ends (s, run clock): its toe off less the lead."""
         return toe_contact_end_s(plan.t_start_s, plan.t_toe_off_s,
@@ -1201,7 +1224,7 @@ class DoubleSupportMpc(Presolving):
         rate_weight = self.ds_settings.torque_rate_weight or s.w_torque_rate
         weights = np.array([s.w_effort, rate_weight, s.w_terminal_angle, s.w_terminal_rate,
                             w_track, self.ds_settings.regularisation,
-                            self.ds_settings.acceleration_weight])
+                            self.acceleration_weight(plan)])
         knot_toe = None
         if self.rocker.active:
             knot_toe = self.knot_toes(np.concatenate([[t_s], t_s + tau]), h)
