@@ -206,7 +206,7 @@ nodes; 0 = from the subject's height), and the stance foot's heel rocker
 (``HEEL_ROCKER_KEY``, deg, 0 = off, ``HEEL_ROCKER_PROFILE_KEY`` and the experimental
 ``HEEL_ROCKER_RATE_KEY``, deg/s, 0 = no limit, and ``HEEL_SLIDE_KEY``, m, 0 = off; the
 playback, the MPC and the plant read them). The rocker's defaults, 10 deg and
-``'quadratic'`` (with the MPC's ``swing_tracking_weight`` 300), are leave-one-subject-out's
+``'quadratic'`` (with the MPC's ``swing_tracking_weight`` then 300), are leave-one-subject-out's
 choice over a pitch x weight grid of the ten shared walks among
 the pitches that walk the bundled default gait without a failed solve (``docs/speeds.md``,
 session 10); no rate limit (session 11); a slide of 3 cm (leave one subject out and leave one

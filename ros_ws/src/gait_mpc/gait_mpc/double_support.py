@@ -276,8 +276,8 @@ class DoubleSupportSettings:
         default=1000.0, metadata=_key('mpc.double_support.trunk_tracking_weight'))
     """Weight (>= 0, per s and rad^2) of tracking the reference on the trunk ``psi``
     (overrides ``tracking_weight`` there if ``psi`` is tracked); 0 = ``tracking_weight``.
-    Default 1000, with ``acceleration_weight`` 0.0005 (leave one subject out over every
-    shared walk, ``docs/speeds.md`` session 15; 300 before)."""
+    Default 1000 (leave one subject out over every shared walk, ``docs/speeds.md`` session
+    15, kept by session 16's grid; 300 before)."""
     torque_rate_weight: float = field(
         default=0.45, metadata=_key('mpc.double_support.torque_rate_weight'))
     """Weight (>= 0) of the torque-rate term in this mode, replacing
