@@ -219,8 +219,10 @@ class _CapturedError(Exception):
     pass
 
 
-def test_this_modes_torque_rate_weight_replaces_the_seed_modes(monkeypatch) -> None:
-    """The OCP's torque-rate weight is ``torque_rate_weight`` (0: ``mpc.weights.torque_rate``)."""
+def _solved_weights(monkeypatch, index: int, cases_: list) -> list[float]:
+    """Entry ``index`` of the OCP weights one control step passes to the solver (no solve),
+    for each ``(DoubleSupportSettings, duration_s or None)`` of ``cases_``, on the bundled
+    gait's first quantised plan."""
     model = CONFIG.build()
     mpc = DoubleSupportMpc(model, SETTINGS)
     plan = quantise_plans(cases.landing_plans_of(cases.default_gait_schedule(), mpc),
@@ -228,17 +230,26 @@ def test_this_modes_torque_rate_weight_replaces_the_seed_modes(monkeypatch) -> N
     seen = []
 
     def params(self, **kw):   # (the weights the control step would solve with; no solve)
-        seen.append(kw['weights'][1])
+        seen.append(kw['weights'][index])
         raise _CapturedError
 
     monkeypatch.setattr(type(mpc.ocp.layout), 'params', params)
-    assert DoubleSupportSettings().torque_rate_weight == 0.45 != SETTINGS.w_torque_rate
-    for dss in (DoubleSupportSettings(), DoubleSupportSettings(torque_rate_weight=0.0),
-                DoubleSupportSettings(torque_rate_weight=1.5)):
+    x = np.concatenate([plan.z0, plan.dz0])
+    for dss, duration_s in cases_:
         mpc.ds_settings = dss
         mpc.reset()
+        step = plan if duration_s is None else dataclasses.replace(plan, duration_s=duration_s)
         with pytest.raises(_CapturedError):
-            mpc.solve(plan.t_start_s, np.concatenate([plan.z0, plan.dz0]), plan)
+            mpc.solve(plan.t_start_s, x, step)
+    return seen
+
+
+def test_this_modes_torque_rate_weight_replaces_the_seed_modes(monkeypatch) -> None:
+    """The OCP's torque-rate weight is ``torque_rate_weight`` (0: ``mpc.weights.torque_rate``)."""
+    assert DoubleSupportSettings().torque_rate_weight == 0.45 != SETTINGS.w_torque_rate
+    seen = _solved_weights(monkeypatch, 1, [
+        (DoubleSupportSettings(), None), (DoubleSupportSettings(torque_rate_weight=0.0), None),
+        (DoubleSupportSettings(torque_rate_weight=1.5), None)])
     assert seen == [0.45, SETTINGS.w_torque_rate, 1.5]
 
 
@@ -246,30 +257,13 @@ def test_the_smoothness_weight_scales_with_the_step_duration(monkeypatch) -> Non
     """The OCP's acceleration weight is ``acceleration_weight (T / T_ref)^k`` for a step of
     ``T`` s (``k`` = ``acceleration_duration_exponent``, default 4; 0: the same on every
     step)."""
-    model = CONFIG.build()
-    mpc = DoubleSupportMpc(model, SETTINGS)
-    plan = quantise_plans(cases.landing_plans_of(cases.default_gait_schedule(), mpc),
-                          SETTINGS.rate_hz)[0]
-    seen = []
-
-    def params(self, **kw):   # (the weights the control step would solve with; no solve)
-        seen.append(kw['weights'][6])
-        raise _CapturedError
-
-    monkeypatch.setattr(type(mpc.ocp.layout), 'params', params)
-    x = np.concatenate([plan.z0, plan.dz0])
     w = DoubleSupportSettings().acceleration_weight
     T_ref = CLEARANCE_REFERENCE_STEP_S
     assert DoubleSupportSettings().acceleration_duration_exponent == 4.0
-    for k in (0.0, 1.5, 4.0):
-        want = []
-        for T in (0.8 * T_ref, T_ref, 1.4 * T_ref):
-            mpc.ds_settings = DoubleSupportSettings(acceleration_duration_exponent=k)
-            mpc.reset()
-            with pytest.raises(_CapturedError):
-                mpc.solve(plan.t_start_s, x, dataclasses.replace(plan, duration_s=T))
-            want.append(w * (T / T_ref) ** k)
-        np.testing.assert_allclose(seen[-3:], want, rtol=1e-12)
+    grid = [(k, T) for k in (0.0, 1.5, 4.0) for T in (0.8 * T_ref, T_ref, 1.4 * T_ref)]
+    seen = _solved_weights(monkeypatch, 6, [
+        (DoubleSupportSettings(acceleration_duration_exponent=k), T) for k, T in grid])
+    np.testing.assert_allclose(seen, [w * (T / T_ref) ** k for k, T in grid], rtol=1e-12)
     assert seen[:3] == [w] * 3 and seen[-1] > 3.5 * w
     with pytest.raises(ConfigError, match='acceleration_duration_exponent'):
         DoubleSupportSettings(acceleration_duration_exponent=-1.0)
