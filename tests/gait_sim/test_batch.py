@@ -179,6 +179,9 @@ def test_bad_inputs_fail_before_any_run(fake_graph: None, tmp_path: Path,
     assert 'no trials' in capsys.readouterr().err
     assert cli_main.main(['batch', str(tmp_path), '--out', str(out)]) == 2
     assert 'is a directory' in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exc:
+        cli_main.main(['batch', 'default', '--out', str(out), '--knee-band', '0'])
+    assert exc.value.code == 2 and '--knee-band' in capsys.readouterr().err
     assert not out.exists()
 
 
@@ -285,6 +288,59 @@ def test_summary_statistics_best_setting_and_plot(tmp_path: Path) -> None:
     assert res.plot is not None and res.plot.read_bytes()[:8] == b'\x89PNG\r\n\x1a\n'
     with pytest.raises(GaitInputError, match='--metric'):
         run_batch(trials, grid, tmp_path / 'c', metric='speed', run_fn=run_fn)
+
+
+def kneed_run(req: RunRequest, progress: bool = False) -> SimpleNamespace:
+    """``fake_run`` whose effort 0.5 has the lower RMS but its swing knee 12° off on t2."""
+    outcome = fake_run(req)
+    trial = Path(req.out_dir).name.split('__')[0]
+    effort = req.overrides['mpc']['mpc.weights.effort']
+    metrics = outcome.metrics
+    metrics['rms_deg'] = dict.fromkeys(SEGMENTS, 3.0 if effort == 0.5 else 3.5)
+    metrics['mpc']['failures'] = 0
+    metrics['gait_lab'] = {'swing_knee_peak_error_max_deg':
+                           12.0 if (effort, trial) == (0.5, 't2') else 10.0}
+    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(metrics), encoding='utf-8')
+    return outcome
+
+
+def test_a_knee_band_picks_the_best_setting_among_those_with_the_fewest_runs_out_of_it(
+        tmp_path: Path) -> None:
+    trials = (Trial('default', None), Trial('t2', None))
+    grid = parse_grid({'mpc.mpc.weights.effort': [0.5, 1.0]}, CLASSES)
+    plain = run_batch(trials, grid, tmp_path / 'a', executor='inline', progress=False,
+                      run_fn=kneed_run)
+    assert plain.best is not None and plain.best.label == 'S1'   # 3.0 < 3.5
+    banded = run_batch(trials, grid, tmp_path / 'a', executor='inline', progress=False,
+                       run_fn=kneed_run, knee_band_deg=10.0)
+    assert banded.executed == 0   # the same runs, chosen again
+    assert [s.out_of_band for s in banded.summaries] == [1, 0]
+    assert banded.best is not None and banded.best.label == 'S2'
+    assert 'more than 10° off (0 for this one)' in banded.summary_md.read_text()
+    for bad in (0.0, -1.0, float('nan')):
+        with pytest.raises(GaitInputError, match='--knee-band'):
+            run_batch(trials, grid, tmp_path / 'b', run_fn=kneed_run, knee_band_deg=bad)
+
+
+def test_cli_knee_band_reaches_the_best_setting_and_the_held_out_tables(
+    fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    real = batch.run_batch
+    monkeypatch.setattr(batch, 'run_batch',
+                        lambda *a, **k: real(*a, **{**k, 'run_fn': kneed_run}))
+    (tmp_path / 't2.bvh').write_text('')
+    grid = write_grid(tmp_path, 'mpc.mpc.weights.effort: [0.5, 1.0]\n')
+    out = tmp_path / 'b'
+    argv = ['batch', 'default', str(tmp_path / 't2.bvh'), '--grid', str(grid), '--out',
+            str(out), '--steps', '1', '--no-progress', '--loso', '--knee-band', '10']
+    assert cli_main.main(argv) == 0
+    text = capsys.readouterr().out
+    assert 'best setting by rms_mean: S2 = 3.500 (0 runs out of the 10° knee band)' in text
+    loso = (out / 'loso.md').read_text()
+    # held out t2: chosen on 'default', where both settings are within the band -> 0.5
+    assert '| t2 | t2 | mpc.mpc.weights.effort=0.5 |' in loso
+    assert 'Held out: 1 of 2 trials out of that band' in loso
 
 
 def test_rerun_redoes_only_incomplete_runs(tmp_path: Path) -> None:

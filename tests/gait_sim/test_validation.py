@@ -8,6 +8,7 @@ from gait_sim.validation import (
     leave_one_pace_out,
     leave_one_subject_out,
     loso_markdown,
+    out_of_band,
     pace_of,
     subject_of,
 )
@@ -84,3 +85,33 @@ def test_leave_one_pace_out_takes_a_trials_step_time_from_any_of_its_runs() -> N
     assert [r['rms_mean'] for r in held['fast'].rows] == [5.0]
     text = loso_markdown(list(held.values()), ['rms_mean'], 'rms_mean', group='pace')
     assert text.startswith('| pace | trial |') and '| slow | 08_04 |' in text
+
+
+def test_a_knee_band_prefers_the_setting_whose_swing_knee_stays_within_it() -> None:
+    def row(trial: str, effort: float, rms: float, knee: float | None,
+            status: str = 'ok') -> dict:
+        return {**_row(trial, effort, rms, status), 'swing_knee_err_deg': knee}
+
+    rows = [  # A (0.3) has the lower RMS everywhere, but its knee is 12° off on 07_01
+        row('02_01', 0.3, 3.0, 4.0), row('02_01', 1.0, 3.5, 6.0),
+        row('07_01', 0.3, 3.0, 12.0), row('07_01', 1.0, 3.5, 9.9),
+        row('08_03', 0.3, 3.0, 10.0), row('08_03', 1.0, 3.5, 15.0),
+        row('09_01', 0.3, 3.0, None), row('09_01', 1.0, 3.5, 30.0, status='failed'),
+    ]
+    key = ['mpc.mpc.weights.effort']
+    a, b = {key[0]: 0.3}, {key[0]: 1.0}
+    assert all(h.setting == a for h in leave_one_subject_out(rows, key))
+    held = {h.group: h for h in leave_one_subject_out(rows, key, knee_band_deg=10.0)}
+    # 10.0 itself is within the band and a missing value counts as within; the failed run
+    # is not counted as out, but B is not chosen while A has no failure (every fold but 09)
+    assert {g: h.setting for g, h in held.items()} == {'02': a, '07': a, '08': a, '09': a}
+    held = {h.group: h for h in leave_one_subject_out(rows[:6], key, knee_band_deg=10.0)}
+    # without 02: A 1 out (07_01), B 1 (08_03) -> A; without 07: A 0, B 1 -> A;
+    # without 08: A 1 (07_01), B 0 -> B although its RMS is higher
+    assert {g: h.setting for g, h in held.items()} == {'02': a, '07': a, '08': b}
+    assert held['08'].chosen_on == 3.5
+    assert out_of_band(rows, 10.0) == 2 and out_of_band(rows, None) == 0   # not the failed
+    text = loso_markdown(list(held.values()), ['rms_mean'], 'rms_mean', knee_band_deg=10.0)
+    # held out: 02_01 (A, 4°), 07_01 (A, 12°), 08_03 (B, 15°)
+    assert 'more than 10° off' in text and 'Held out: 2 of 3 trials out of that band' in text
+    assert 'band' not in loso_markdown(list(held.values()), ['rms_mean'], 'rms_mean')

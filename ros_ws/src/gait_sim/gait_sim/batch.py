@@ -735,6 +735,9 @@ class SettingSummary:
     mean: dict[str, float | None]
     std: dict[str, float | None]
     """Sample standard deviation (n - 1); ``None`` with fewer than two values."""
+    out_of_band: int = 0
+    """Successful runs whose swing knee peaks outside the batch's knee band
+    (``gait_sim.validation.out_of_band``; 0 without a band)."""
 
 
 @dataclass(frozen=True)
@@ -785,8 +788,10 @@ def _rows(tasks: Sequence[RunTask], records: Sequence[RunRecord], keys: Sequence
     return rows
 
 
-def _summaries(tasks: Sequence[RunTask], rows: Sequence[Mapping[str, Any]], grid: Grid
-               ) -> list[SettingSummary]:
+def _summaries(tasks: Sequence[RunTask], rows: Sequence[Mapping[str, Any]], grid: Grid,
+               knee_band_deg: float | None = None) -> list[SettingSummary]:
+    from gait_sim.validation import out_of_band
+
     out = []
     for i, setting in enumerate(grid.settings(), 1):
         mine = [r for t, r in zip(tasks, rows, strict=True) if t.setting == setting]
@@ -797,16 +802,20 @@ def _summaries(tasks: Sequence[RunTask], rows: Sequence[Mapping[str, Any]], grid
             vals = [r[col] for r in ok if r[col] is not None]
             mean[col] = statistics.fmean(vals) if vals else None
             std[col] = statistics.stdev(vals) if len(vals) > 1 else None
-        out.append(SettingSummary(f'S{i}', setting, len(ok), len(mine) - len(ok), mean, std))
+        out.append(SettingSummary(f'S{i}', setting, len(ok), len(mine) - len(ok), mean, std,
+                                  out_of_band(ok, knee_band_deg)))
     return out
 
 
 def _best(summaries: Sequence[SettingSummary], metric: str) -> SettingSummary | None:
-    """Lowest mean of ``metric`` among settings without failed runs (else among all)."""
+    """The best setting: lowest mean of ``metric``, fewest runs out of the knee band first.
+
+    Among settings without failed runs (else among all); ``SettingSummary.out_of_band``.
+    """
     for pool in ([s for s in summaries if s.failed == 0], list(summaries)):
         scored = [s for s in pool if s.mean[metric] is not None]
-        if scored:
-            return min(scored, key=lambda s: s.mean[metric])  # first in grid order on ties
+        if scored:   # first in grid order on ties
+            return min(scored, key=lambda s: (s.out_of_band, s.mean[metric]))
     return None
 
 
@@ -868,7 +877,7 @@ def _write_plot(path: Path, summaries: Sequence[SettingSummary]) -> Path | None:
 
 def _write_summary(out_dir: Path, summaries: Sequence[SettingSummary],
                    best: SettingSummary | None, metric: str, n_trials: int,
-                   plot: Path | None) -> Path:
+                   plot: Path | None, knee_band_deg: float | None = None) -> Path:
     cols = ['rms_mean', 'rms_seed_mean', 'endpoint_max_deg', *RMS_COLUMNS, *TIMING_COLUMNS,
             'mpc_failures']
 
@@ -890,7 +899,10 @@ def _write_summary(out_dir: Path, summaries: Sequence[SettingSummary],
         lines.append(f'Best setting by `{metric}`: none (no successful run).')
     else:
         note = '' if best.failed == 0 else ' (every setting had failed runs)'
-        lines.append(f'Best setting by `{metric}` (lowest mean): **{best.label}** '
+        band = ('' if knee_band_deg is None else
+                f', among the settings with the fewest runs whose swing knee peaks more than '
+                f'{knee_band_deg:g}° off ({best.out_of_band} for this one)')
+        lines.append(f'Best setting by `{metric}` (lowest mean{band}): **{best.label}** '
                      f'({_setting_text(best.setting)}) = {best.mean[metric]:.3f}{note}.')
     if plot is not None:
         lines += ['', f'![RMS per segment across settings]({plot.name})']
@@ -904,7 +916,7 @@ def run_batch(
     trials: Sequence[Trial], grid: Grid, out_dir: str | Path, *,
     base: RunRequest | None = None, executor: str = 'processes', workers: int = 1,
     scheduler: str | None = None, metric: str = 'rms_mean', progress: bool = True,
-    run_fn: RunFn | None = None,
+    run_fn: RunFn | None = None, knee_band_deg: float | None = None,
 ) -> BatchResult:
     """Run every ``trial x setting`` not complete yet, then write tables, summary and plot.
 
@@ -920,6 +932,8 @@ def run_batch(
         metric: the ``METRIC_COLUMNS`` entry that picks the best setting (lowest mean).
         progress: a progress bar over runs on stderr.
         run_fn: replaces ``run_pipeline`` (tests); must be picklable for other executors.
+        knee_band_deg: if given (deg, > 0), ``best`` is the setting with the fewest runs
+            whose swing knee peaks more than this off the capture's, then the lowest metric.
 
     Raises:
         GaitInputError: a bad argument (before any run), or an unreachable scheduler.
@@ -931,6 +945,8 @@ def run_batch(
         raise GaitInputError(f'--metric {metric!r}: expected one of {", ".join(METRIC_COLUMNS)}')
     if workers < 1:
         raise GaitInputError(f'--workers {workers}: expected at least 1')
+    if knee_band_deg is not None and not (math.isfinite(knee_band_deg) and knee_band_deg > 0):
+        raise GaitInputError(f'--knee-band {knee_band_deg}: expected a number > 0 (deg)')
     if scheduler is not None and executor != 'dask':
         raise GaitInputError('a Dask scheduler address needs the dask executor')
     t0 = time.perf_counter()
@@ -965,11 +981,11 @@ def run_batch(
         records.setdefault(t.run_id, RunRecord(t.run_id, 'failed', 'not run (interrupted)'))
     ordered = tuple(records[t.run_id] for t in tasks)
     rows = _rows(tasks, ordered, grid.keys)
-    summaries = _summaries(tasks, rows, grid)
+    summaries = _summaries(tasks, rows, grid, knee_band_deg)
     best = _best(summaries, metric)
     csv_path, md_path = _write_tables(out, rows)
     plot = _write_plot(out / 'rms_by_setting.png', summaries)
-    summary = _write_summary(out, summaries, best, metric, len(trials), plot)
+    summary = _write_summary(out, summaries, best, metric, len(trials), plot, knee_band_deg)
     if interrupted:
         raise KeyboardInterrupt
     return BatchResult(out, tasks, ordered, tuple(rows), tuple(summaries), best, metric,

@@ -7,7 +7,10 @@ and scores the held-out subject's trials with it. ``--lopo`` does the same by wa
 carries over to this one. The held-out scores are what a setting chosen this way is worth on
 trials nobody tuned for; the in-sample best setting's scores stand beside them. Only
 successful runs count; a setting with a failed run in the other groups is not chosen while one
-without failures exists (as the batch's ``best``).
+without failures exists (as the batch's ``best``). With a knee band (``--knee-band DEG``) the
+choice is, among those, the setting with the fewest of the other groups' trials whose swing
+knee peaks more than ``DEG`` off the capture's (``swing_knee_err_deg``), then the lowest
+metric: a gait-lab check of the swing next to the RMS, applied to the trials chosen on only.
 
 Subjects come from the trial names: CMU's ``SS_TT`` is subject ``SS``; any other name is a
 subject of its own. A trial's pace comes from ``step_s``, the mean duration of its steps
@@ -24,8 +27,9 @@ from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
-__all__ = ['PACES', 'PACE_BOUNDS_S', 'HeldOut', 'leave_one_group_out', 'leave_one_pace_out',
-           'leave_one_subject_out', 'loso_markdown', 'pace_of', 'subject_of']
+__all__ = ['KNEE_COLUMN', 'PACES', 'PACE_BOUNDS_S', 'HeldOut', 'leave_one_group_out',
+           'leave_one_pace_out', 'leave_one_subject_out', 'loso_markdown', 'out_of_band',
+           'pace_of', 'subject_of']
 
 _CMU = re.compile(r'^(\d+)_\d+')
 
@@ -35,6 +39,22 @@ PACE_BOUNDS_S: tuple[float, float] = (0.50, 0.65)
 """Step-time bounds (s) between the paces. The shared walks: fast 0.45-0.49 s (08_06, 08_09,
 02_02), normal 0.52-0.62 s (the other ``cmu/`` walks and the bundled gait), slow 0.66-0.75 s
 (08_04, 07_04)."""
+
+
+KNEE_COLUMN = 'swing_knee_err_deg'
+"""The result column a knee band checks: a run's largest swing-knee peak error (deg, >= 0)."""
+
+
+def out_of_band(rows: Sequence[Mapping[str, Any]], knee_band_deg: float | None) -> int:
+    """How many successful ``rows`` have their swing knee peak out of the band.
+
+    Out of the band: more than ``knee_band_deg`` (deg) off the capture's peak. 0 without a
+    band; a row without the column counts as in the band.
+    """
+    if knee_band_deg is None:
+        return 0
+    return sum(1 for r in rows if r.get('status') == 'ok' and r.get(KNEE_COLUMN) is not None
+               and abs(float(r[KNEE_COLUMN])) > knee_band_deg)
 
 
 def subject_of(trial: str) -> str:
@@ -75,7 +95,8 @@ def _mean(rows: Sequence[Mapping[str, Any]], column: str) -> float | None:
 
 
 def leave_one_group_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str],
-                        metric: str, group_of: Callable[[str], str | None]) -> list[HeldOut]:
+                        metric: str, group_of: Callable[[str], str | None],
+                        knee_band_deg: float | None = None) -> list[HeldOut]:
     """Held-out results per group of trials from a batch's result rows (``BatchResult.rows``).
 
     Args:
@@ -83,6 +104,8 @@ def leave_one_group_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[s
         grid_keys: the grid's keys (they identify a setting).
         metric: the column to choose by (lowest mean).
         group_of: trial name -> its group (``None``: the trial is in no group and left out).
+        knee_band_deg: if given (deg), fewest trials out of this knee band first
+            (``out_of_band``), then the metric.
 
     Returns:
         One ``HeldOut`` per group with at least one other group to choose on, in order of
@@ -105,11 +128,11 @@ def leave_one_group_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[s
             failed = any(r.get('status') != 'ok' for r in mine)
             mean = _mean(mine, metric)
             if mean is not None:
-                scored.append((failed, mean, key))
+                scored.append((failed, out_of_band(mine, knee_band_deg), mean, key))
         if not scored:
             continue
         pool = [s for s in scored if not s[0]] or scored
-        _, chosen_on, key = min(pool, key=lambda s: s[1])   # first in order on ties
+        _, _, chosen_on, key = min(pool, key=lambda s: s[1:3])   # first in order on ties
         held = tuple(r for r in rows if group[str(r['trial'])] == g
                      and _key(r, grid_keys) == key)
         out.append(HeldOut(str(g), settings[key], chosen_on, held))
@@ -117,13 +140,15 @@ def leave_one_group_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[s
 
 
 def leave_one_subject_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str],
-                          metric: str = 'rms_mean') -> list[HeldOut]:
+                          metric: str = 'rms_mean', knee_band_deg: float | None = None
+                          ) -> list[HeldOut]:
     """``leave_one_group_out`` by subject (``subject_of`` the trial name)."""
-    return leave_one_group_out(rows, grid_keys, metric, subject_of)
+    return leave_one_group_out(rows, grid_keys, metric, subject_of, knee_band_deg)
 
 
 def leave_one_pace_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[str],
-                       metric: str = 'rms_mean') -> list[HeldOut]:
+                       metric: str = 'rms_mean', knee_band_deg: float | None = None
+                       ) -> list[HeldOut]:
     """``leave_one_group_out`` by pace (``pace_of`` the trial's ``step_s``).
 
     A trial's step time is taken from its first row that has one (every setting walks the
@@ -133,15 +158,17 @@ def leave_one_pace_out(rows: Sequence[Mapping[str, Any]], grid_keys: Sequence[st
     for r in rows:
         if r.get('step_s') is not None:
             step.setdefault(str(r['trial']), float(r['step_s']))
-    return leave_one_group_out(rows, grid_keys, metric, lambda t: pace_of(step.get(t)))
+    return leave_one_group_out(rows, grid_keys, metric, lambda t: pace_of(step.get(t)),
+                               knee_band_deg)
 
 
 def loso_markdown(held: Sequence[HeldOut], columns: Sequence[str], metric: str,
                   in_sample: Mapping[str, float | None] | None = None, *,
-                  group: str = 'subject') -> str:
+                  group: str = 'subject', knee_band_deg: float | None = None) -> str:
     """The held-out table (one row per held-out trial) and the means, as Markdown.
 
-    ``group`` heads the first column (``'subject'`` or ``'pace'``).
+    ``group`` heads the first column (``'subject'`` or ``'pace'``); with ``knee_band_deg`` a
+    line below states the choice's rule and how many held-out trials are out of the band.
     """
     head = [group, 'trial', 'setting chosen on the others', f'its {metric} there',
             *columns]
@@ -158,4 +185,10 @@ def loso_markdown(held: Sequence[HeldOut], columns: Sequence[str], metric: str,
     if in_sample is not None:
         lines.append('| in-sample best setting, mean | | | | ' + ' | '.join(
             '-' if in_sample.get(c) is None else f'{in_sample[c]:.2f}' for c in columns) + ' |')
+    if knee_band_deg is not None:
+        n_ok = sum(r.get('status') == 'ok' for r in all_rows)
+        lines += ['', f'Chosen by the fewest trials whose swing knee peaks more than '
+                      f'{knee_band_deg:g}° off the capture\'s, then the lowest {metric}. '
+                      f'Held out: {out_of_band(all_rows, knee_band_deg)} of {n_ok} trials out '
+                      f'of that band.']
     return '\n'.join(lines) + '\n'

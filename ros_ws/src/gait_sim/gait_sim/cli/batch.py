@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import argparse
 
-from gait_sim.cli._types import existing_file, output_dir, positive_int
+from gait_sim.cli._types import existing_file, output_dir, positive_float, positive_int
 
 DESCRIPTION = 'run trials x a settings grid (local processes or Dask); tables and summary'
 
@@ -41,6 +41,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help='column that picks the best setting, lowest mean (default '
                              f'rms_mean: mean raw RMS of the four leg segments); one of '
                              f'{", ".join(METRIC_COLUMNS)}')
+    parser.add_argument('--knee-band', type=positive_float, metavar='DEG',
+                        help='choose (best, --loso, --lopo) among the settings with the fewest '
+                             'runs whose swing knee peaks more than DEG off the capture\'s, '
+                             'then by --metric (e.g. 10); default: by --metric alone')
     parser.add_argument('--loso', action='store_true',
                         help='leave one subject out: per subject, the setting best on the '
                              'others (by --metric) scored on that subject; DIR/loso.md')
@@ -69,7 +73,7 @@ def main(args: argparse.Namespace) -> int:
         executor, workers = 'processes', args.workers
     result = run_batch(trials, grid, args.out, base=base, executor=executor, workers=workers,
                        scheduler=args.scheduler, metric=args.metric,
-                       progress=not args.no_progress)
+                       progress=not args.no_progress, knee_band_deg=args.knee_band)
     resumed = len(result.tasks) - result.executed
     print(f'{len(result.tasks)} runs ({len(trials)} trials x {len(grid.settings())} settings): '
           f'{len(result.tasks) - result.failed} ok, {result.failed} failed, {resumed} complete '
@@ -78,8 +82,10 @@ def main(args: argparse.Namespace) -> int:
         if rec.status != 'ok':
             print(f'  failed {task.run_id}: {rec.error}')
     if result.best is not None:
+        band = '' if args.knee_band is None else (
+            f' ({result.best.out_of_band} runs out of the {args.knee_band:g}° knee band)')
         print(f'best setting by {result.metric}: {result.best.label} = '
-              f'{result.best.mean[result.metric]:.3f}')
+              f'{result.best.mean[result.metric]:.3f}{band}')
     print(f'wrote {result.results_csv}, {result.results_md}, {result.summary_md}'
           + (f', {result.plot}' if result.plot else ''))
     if args.loso or args.lopo:
@@ -93,8 +99,9 @@ def main(args: argparse.Namespace) -> int:
                 (args.lopo, 'pace', leave_one_pace_out, 'lopo.md', 'Leave one pace out')):
             if not wanted:
                 continue
-            text = loso_markdown(fn(result.rows, grid.keys, result.metric), columns,
-                                 result.metric, in_sample, group=group)
+            text = loso_markdown(fn(result.rows, grid.keys, result.metric, args.knee_band),
+                                 columns, result.metric, in_sample, group=group,
+                                 knee_band_deg=args.knee_band)
             path = result.out_dir / name
             path.write_text(f'# {title}\n\n' + text, encoding='utf-8')
             print(text, end='')
