@@ -128,7 +128,7 @@ mpc:
         torque_rate_weight: 0.45   # this mode's torque-rate weight (leave one subject out, docs/speeds.md session 12); 0 = mpc.weights.torque_rate
         acceleration_weight: 0.0015   # hips' and knees' angular accelerations in the cost (smoothness) for a 0.55 s step (leave one subject out, docs/speeds.md session 16); 0 = none
         acceleration_duration_exponent: 4.0   # the smoothness weight x (step / 0.55 s)^k: slow steps smoother (3 = the same cost for the same shape in the step's own time); 0 = the same weight on every step
-        clearance_m: 0.115
+        clearance_m: 0.12   # swing-ankle lift mid-swing (m): leave one subject out over every shared walk, the swing knee within 10° (docs/speeds.md session 17; 0.115 before)
         clearance_span: contact_end   # experimental (docs/speeds.md, session 9): contact_end or step
         clearance_point: ankle   # experimental: ankle or toe (a foot held swing_foot_angle_deg)
         swing_foot_angle_deg: 10.0

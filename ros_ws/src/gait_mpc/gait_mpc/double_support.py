@@ -301,9 +301,10 @@ class DoubleSupportSettings:
     same shape; larger ``k`` smooths slow steps more and fast ones less. Default 4 (every
     fold of leave one subject out picks 4, ``docs/speeds.md`` session 16); 0 = the same
     weight on every step."""
-    clearance_m: float = field(default=0.115, metadata=_key('mpc.double_support.clearance_m'))
+    clearance_m: float = field(default=0.12, metadata=_key('mpc.double_support.clearance_m'))
     """Swing-ankle lift mid-swing (m, >= 0) of this mode, replacing
-    ``MpcSettings.clearance_m``; 0 = that one. Default 0.115 (leave-one-out). With
+    ``MpcSettings.clearance_m``; 0 = that one. Default 0.12 (leave one subject out over every
+    shared walk with the knee band, ``docs/speeds.md`` session 17; 0.115 before). With
     ``clearance_point='toe'`` the lift of the lower of ankle and toe."""
     clearance_span: str = field(
         default='contact_end', metadata=_key('mpc.double_support.clearance_span'))
