@@ -123,6 +123,12 @@ def fake_graph(monkeypatch: pytest.MonkeyPatch) -> None:
     monkeypatch.setitem(cli_main.VERBS, 'batch', ('gait_sim.cli.batch', 'batch'))
 
 
+def use_run_fn(monkeypatch: pytest.MonkeyPatch, run_fn: Any) -> None:
+    """Make the CLI's batch call ``run_fn`` in place of the pipeline."""
+    real = batch.run_batch
+    monkeypatch.setattr(batch, 'run_batch', lambda *a, **k: real(*a, **{**k, 'run_fn': run_fn}))
+
+
 def write_grid(tmp_path: Path, text: str) -> Path:
     path = tmp_path / 'grid.yaml'
     path.write_text(text, encoding='utf-8')
@@ -326,9 +332,7 @@ def test_cli_knee_band_reaches_the_best_setting_and_the_held_out_tables(
     fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    real = batch.run_batch
-    monkeypatch.setattr(batch, 'run_batch',
-                        lambda *a, **k: real(*a, **{**k, 'run_fn': kneed_run}))
+    use_run_fn(monkeypatch, kneed_run)
     (tmp_path / 't2.bvh').write_text('')
     grid = write_grid(tmp_path, 'mpc.mpc.weights.effort: [0.5, 1.0]\n')
     out = tmp_path / 'b'
@@ -443,9 +447,7 @@ def test_cli_leave_one_pace_out_scores_each_pace_with_the_setting_of_the_others(
     fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
     capsys: pytest.CaptureFixture[str],
 ) -> None:
-    real = batch.run_batch
-    monkeypatch.setattr(batch, 'run_batch',
-                        lambda *a, **k: real(*a, **{**k, 'run_fn': paced_run}))
+    use_run_fn(monkeypatch, paced_run)
     files = []
     for name in _PACED_STEP_S:
         files.append(tmp_path / f'{name}.bvh')
