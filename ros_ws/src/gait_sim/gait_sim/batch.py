@@ -52,6 +52,7 @@ from gait_contract.errors import GaitInputError
 from gait_contract.joints import SEGMENTS
 from gait_sim import params as _params
 from gait_sim.pipeline import MODES, RunRequest
+from gait_sim.validation import KNEE_COLUMN, out_of_band
 
 __all__ = [
     'DONE_FILE',
@@ -105,7 +106,7 @@ TIMING_COLUMNS: tuple[str, ...] = ('solve_ms_p50', 'solve_ms_p99')
 """Wall-clock measurements: they differ between two executions of the same run."""
 
 METRIC_COLUMNS: tuple[str, ...] = (
-    *RMS_COLUMNS, 'rms_mean', 'rms_seed_mean', 'endpoint_max_deg', 'swing_knee_err_deg',
+    *RMS_COLUMNS, 'rms_mean', 'rms_seed_mean', 'endpoint_max_deg', KNEE_COLUMN,
     *TIMING_COLUMNS, 'mpc_failures',
 )
 """Numeric result columns (lower is better for all): ``rms_mean`` is the mean raw RMS of the
@@ -674,7 +675,7 @@ def metric_row(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     row['rms_mean'] = _mean(_num(rms.get(s)) for s in LEG_SEGMENTS)
     row['rms_seed_mean'] = _mean(_num(seed.get(s)) for s in LEG_SEGMENTS)
     row['endpoint_max_deg'] = max(ends) if ends else None
-    row['swing_knee_err_deg'] = _num((metrics.get('gait_lab') or {}).get(
+    row[KNEE_COLUMN] = _num((metrics.get('gait_lab') or {}).get(
         'swing_knee_peak_error_max_deg'))
     row['solve_ms_p50'] = _num(mpc.get('solve_ms_p50'))
     row['solve_ms_p99'] = _num(mpc.get('solve_ms_p99'))
@@ -790,8 +791,6 @@ def _rows(tasks: Sequence[RunTask], records: Sequence[RunRecord], keys: Sequence
 
 def _summaries(tasks: Sequence[RunTask], rows: Sequence[Mapping[str, Any]], grid: Grid,
                knee_band_deg: float | None = None) -> list[SettingSummary]:
-    from gait_sim.validation import out_of_band
-
     out = []
     for i, setting in enumerate(grid.settings(), 1):
         mine = [r for t, r in zip(tasks, rows, strict=True) if t.setting == setting]

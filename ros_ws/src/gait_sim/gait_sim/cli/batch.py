@@ -90,9 +90,14 @@ def main(args: argparse.Namespace) -> int:
           + (f', {result.plot}' if result.plot else ''))
     if args.loso or args.lopo:
         from gait_sim.batch import RMS_COLUMNS
-        from gait_sim.validation import leave_one_pace_out, leave_one_subject_out, loso_markdown
+        from gait_sim.validation import (
+            KNEE_COLUMN,
+            leave_one_pace_out,
+            leave_one_subject_out,
+            loso_markdown,
+        )
 
-        columns = [*RMS_COLUMNS, 'rms_mean', 'swing_knee_err_deg']
+        columns = [*RMS_COLUMNS, 'rms_mean', KNEE_COLUMN]
         in_sample = result.best.mean if result.best is not None else None
         for wanted, group, fn, name, title in (
                 (args.loso, 'subject', leave_one_subject_out, 'loso.md', 'Leave one subject out'),
