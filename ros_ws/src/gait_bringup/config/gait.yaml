@@ -122,7 +122,7 @@ mpc:
         tracking_weight: 3000.0
         tracking_coordinates: psi,alpha1
         swing_tracking_weight: 600.0   # leave one subject out over every shared walk (docs/speeds.md session 16)
-        swing_fraction: 0.75
+        swing_fraction: 0.725   # the swing thigh reaches its landing angle at this fraction of the step (leave one subject out, docs/speeds.md session 18)
         stance_delay: 0.2
         trunk_tracking_weight: 1000.0
         torque_rate_weight: 0.45   # this mode's torque-rate weight (leave one subject out, docs/speeds.md session 12); 0 = mpc.weights.torque_rate

@@ -262,11 +262,11 @@ class DoubleSupportSettings:
     Default 600, with the smoothness weight scaled by the step duration (leave one subject
     out over every shared walk, ``docs/speeds.md`` session 16; 300 before)."""
     swing_fraction: float = field(
-        default=0.75, metadata=_key('mpc.double_support.swing_fraction'))
+        default=0.725, metadata=_key('mpc.double_support.swing_fraction'))
     """``boundary_reference``'s ``swing_fraction`` (0 < f <= 1): the swing thigh's reference
-    reaches its landing angle at this fraction of the step, default 0.75 (leave-one-out; peak
-    hip flexion comes at about 85 % of the gait cycle = 70 % of the step, Perry & Burnfield
-    2010)."""
+    reaches its landing angle at this fraction of the step, default 0.725 (leave one subject
+    out over every shared walk, ``docs/speeds.md`` session 18; 0.75 before). Peak hip flexion
+    comes at about 85 % of the gait cycle = 70 % of the step (Perry & Burnfield 2010)."""
     stance_delay: float = field(
         default=STANCE_DELAY, metadata=_key('mpc.double_support.stance_delay'))
     """``boundary_reference``'s ``stance_delay`` (0 <= d < 1): the stance thigh's reference
