@@ -259,6 +259,7 @@ def test_failed_runs_are_reported_and_the_batch_goes_on(tmp_path: Path) -> None:
     assert float(table[0]['rms_trunk']) == m['rms_deg']['trunk']
     legs = [m['rms_deg'][s] for s in SEGMENTS if s != 'trunk']
     assert float(table[0]['rms_mean']) == pytest.approx(sum(legs) / 4, rel=1e-15)
+    assert float(table[0]['rms_leg_max']) == max(legs) and table[1]['rms_leg_max'] == ''
     ends = [abs(v) for st in m['steps'] for v in st['endpoint_error_deg'].values()]
     assert float(table[0]['endpoint_max_deg']) == max(ends)
     assert 'RuntimeError: solver diverged' in res.results_md.read_text()
@@ -345,6 +346,46 @@ def test_cli_knee_band_reaches_the_best_setting_and_the_held_out_tables(
     # held out t2: chosen on 'default', where both settings are within the band -> 0.5
     assert '| t2 | t2 | mpc.mpc.weights.effort=0.5 |' in loso
     assert 'Held out: 1 of 2 trials out of that band' in loso
+
+
+def lopsided_run(req: RunRequest, progress: bool = False) -> Any:
+    """``fake_run`` whose effort 0.5 has the lower leg mean (2.125 against 3) from one bad
+    segment (5.5°), and effort 1.0 the same 3° on every segment."""
+    outcome = fake_run(req)
+    effort = req.overrides['mpc']['mpc.weights.effort']
+    metrics = outcome.metrics
+    metrics['rms_deg'] = dict.fromkeys(SEGMENTS, 3.0 if effort == 1.0 else 1.0)
+    if effort == 0.5:
+        metrics['rms_deg']['left_thigh'] = 5.5
+    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(metrics), encoding='utf-8')
+    return outcome
+
+
+def test_the_worst_leg_segment_as_the_metric_prefers_the_balanced_setting(
+    fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    trials = (Trial('default', None), Trial('t2', None))
+    grid = parse_grid({'mpc.mpc.weights.effort': [0.5, 1.0]}, CLASSES)
+    by_mean = run_batch(trials, grid, tmp_path / 'a', executor='inline', progress=False,
+                        run_fn=lopsided_run)
+    assert by_mean.best is not None and by_mean.best.label == 'S1'   # 2.125 < 3
+    by_max = run_batch(trials, grid, tmp_path / 'a', executor='inline', progress=False,
+                       run_fn=lopsided_run, metric='rms_leg_max')
+    assert by_max.executed == 0 and by_max.best is not None and by_max.best.label == 'S2'
+    assert [s.mean['rms_leg_max'] for s in by_max.summaries] == [5.5, 3.0]
+    # the CLI: the held-out table carries the metric's own column
+    use_run_fn(monkeypatch, lopsided_run)
+    (tmp_path / 't2.bvh').write_text('')
+    path = write_grid(tmp_path, 'mpc.mpc.weights.effort: [0.5, 1.0]\n')
+    out = tmp_path / 'b'
+    argv = ['batch', 'default', str(tmp_path / 't2.bvh'), '--grid', str(path), '--out',
+            str(out), '--steps', '1', '--no-progress', '--loso', '--metric', 'rms_leg_max']
+    assert cli_main.main(argv) == 0
+    assert 'best setting by rms_leg_max: S2 = 3.000' in capsys.readouterr().out
+    loso = (out / 'loso.md').read_text()
+    assert '| rms_mean | rms_leg_max | swing_knee_err_deg |' in loso
+    assert '| t2 | t2 | mpc.mpc.weights.effort=1.0 | 3.000 |' in loso
 
 
 def test_rerun_redoes_only_incomplete_runs(tmp_path: Path) -> None:

@@ -106,11 +106,12 @@ TIMING_COLUMNS: tuple[str, ...] = ('solve_ms_p50', 'solve_ms_p99')
 """Wall-clock measurements: they differ between two executions of the same run."""
 
 METRIC_COLUMNS: tuple[str, ...] = (
-    *RMS_COLUMNS, 'rms_mean', 'rms_seed_mean', 'endpoint_max_deg', KNEE_COLUMN,
+    *RMS_COLUMNS, 'rms_mean', 'rms_leg_max', 'rms_seed_mean', 'endpoint_max_deg', KNEE_COLUMN,
     *TIMING_COLUMNS, 'mpc_failures',
 )
 """Numeric result columns (lower is better for all): ``rms_mean`` is the mean raw RMS of the
-four leg segments, ``rms_seed_mean`` the same of the seed-style (smoothed) RMS,
+four leg segments, ``rms_leg_max`` the largest of the four (a setting that trades one segment
+for another scores worse by it), ``rms_seed_mean`` the mean of the seed-style (smoothed) RMS,
 ``endpoint_max_deg`` the largest |end-point error| over steps and segments (deg),
 ``swing_knee_err_deg`` the largest |model - capture| peak swing knee flexion (deg),
 ``mpc_failures`` the MPC's failed solves."""
@@ -673,6 +674,8 @@ def metric_row(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     ends = [v for v in endpoint_max_deg(metrics).values() if v is not None]
     row: dict[str, float | None] = {f'rms_{s}': _num(rms.get(s)) for s in SEGMENTS}
     row['rms_mean'] = _mean(_num(rms.get(s)) for s in LEG_SEGMENTS)
+    legs = [v for v in (_num(rms.get(s)) for s in LEG_SEGMENTS) if v is not None]
+    row['rms_leg_max'] = max(legs) if len(legs) == len(LEG_SEGMENTS) else None
     row['rms_seed_mean'] = _mean(_num(seed.get(s)) for s in LEG_SEGMENTS)
     row['endpoint_max_deg'] = max(ends) if ends else None
     row[KNEE_COLUMN] = _num((metrics.get('gait_lab') or {}).get(
@@ -835,7 +838,8 @@ def _write_tables(out_dir: Path, rows: Sequence[Mapping[str, Any]]) -> tuple[Pat
     md_header = [h for h in header if h != 'run']
     md = ('# Batch results\n\nOne row per run (folder `runs/<run>`), `step_s` the trial\'s mean '
           'step time in s, RMS vs mocap in deg '
-          '(raw; `rms_seed_mean`: seed-style, mean of the four leg segments), end-point max '
+          '(raw; `rms_mean` and `rms_leg_max`: the mean and the largest of the four leg '
+          'segments; `rms_seed_mean`: seed-style, mean of the four), end-point max '
           '|error| in deg, MPC solve time in ms (wall clock).\n\n'
           + _md_table(md_header, ([_md_cell(r[h]) for h in md_header] for r in rows)))
     md_path = out_dir / 'results.md'
@@ -877,8 +881,8 @@ def _write_plot(path: Path, summaries: Sequence[SettingSummary]) -> Path | None:
 def _write_summary(out_dir: Path, summaries: Sequence[SettingSummary],
                    best: SettingSummary | None, metric: str, n_trials: int,
                    plot: Path | None, knee_band_deg: float | None = None) -> Path:
-    cols = ['rms_mean', 'rms_seed_mean', 'endpoint_max_deg', *RMS_COLUMNS, *TIMING_COLUMNS,
-            'mpc_failures']
+    cols = ['rms_mean', 'rms_leg_max', 'rms_seed_mean', 'endpoint_max_deg', *RMS_COLUMNS,
+            *TIMING_COLUMNS, 'mpc_failures']
 
     def cell(s: SettingSummary, col: str) -> str:
         m, sd = s.mean[col], s.std[col]

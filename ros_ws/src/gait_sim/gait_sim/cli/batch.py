@@ -98,6 +98,8 @@ def main(args: argparse.Namespace) -> int:
         )
 
         columns = [*RMS_COLUMNS, 'rms_mean', KNEE_COLUMN]
+        if args.metric not in columns:
+            columns.insert(len(RMS_COLUMNS) + 1, args.metric)
         in_sample = result.best.mean if result.best is not None else None
         for wanted, group, fn, name, title in (
                 (args.loso, 'subject', leave_one_subject_out, 'loso.md', 'Leave one subject out'),
