@@ -673,9 +673,10 @@ def metric_row(metrics: Mapping[str, Any]) -> dict[str, float | None]:
     mpc = metrics.get('mpc') or {}
     ends = [v for v in endpoint_max_deg(metrics).values() if v is not None]
     row: dict[str, float | None] = {f'rms_{s}': _num(rms.get(s)) for s in SEGMENTS}
-    row['rms_mean'] = _mean(_num(rms.get(s)) for s in LEG_SEGMENTS)
-    legs = [v for v in (_num(rms.get(s)) for s in LEG_SEGMENTS) if v is not None]
-    row['rms_leg_max'] = max(legs) if len(legs) == len(LEG_SEGMENTS) else None
+    legs = [_num(rms.get(s)) for s in LEG_SEGMENTS]
+    known = [v for v in legs if v is not None]
+    row['rms_mean'] = _mean(legs)
+    row['rms_leg_max'] = max(known) if len(known) == len(legs) else None
     row['rms_seed_mean'] = _mean(_num(seed.get(s)) for s in LEG_SEGMENTS)
     row['endpoint_max_deg'] = max(ends) if ends else None
     row[KNEE_COLUMN] = _num((metrics.get('gait_lab') or {}).get(
