@@ -14,6 +14,7 @@ import json
 import math
 import os
 import statistics
+from collections.abc import Callable
 from pathlib import Path
 from types import SimpleNamespace
 from typing import Any
@@ -297,18 +298,27 @@ def test_summary_statistics_best_setting_and_plot(tmp_path: Path) -> None:
         run_batch(trials, grid, tmp_path / 'c', metric='speed', run_fn=run_fn)
 
 
-def kneed_run(req: RunRequest, progress: bool = False) -> SimpleNamespace:
-    """``fake_run`` whose effort 0.5 has the lower RMS but its swing knee 12° off on t2."""
+def edited_run(req: RunRequest, progress: bool = False, *,
+               edit: Callable[[dict[str, Any], str, float], None]) -> SimpleNamespace:
+    """``fake_run``, then ``edit(metrics, trial, effort)`` rewrites its ``metrics.json`` (a
+    module-level function, so that ``functools.partial`` of it pickles for the workers)."""
     outcome = fake_run(req)
     trial = Path(req.out_dir).name.split('__')[0]
-    effort = req.overrides['mpc']['mpc.weights.effort']
-    metrics = outcome.metrics
+    edit(outcome.metrics, trial, req.overrides['mpc']['mpc.weights.effort'])
+    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(outcome.metrics),
+                                                    encoding='utf-8')
+    return outcome
+
+
+def _knee_off_on_t2(metrics: dict[str, Any], trial: str, effort: float) -> None:
+    """Effort 0.5 has the lower RMS but its swing knee 12° off on t2."""
     metrics['rms_deg'] = dict.fromkeys(SEGMENTS, 3.0 if effort == 0.5 else 3.5)
     metrics['mpc']['failures'] = 0
     metrics['gait_lab'] = {'swing_knee_peak_error_max_deg':
                            12.0 if (effort, trial) == (0.5, 't2') else 10.0}
-    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(metrics), encoding='utf-8')
-    return outcome
+
+
+kneed_run = functools.partial(edited_run, edit=_knee_off_on_t2)
 
 
 def test_a_knee_band_picks_the_best_setting_among_those_with_the_fewest_runs_out_of_it(
@@ -348,17 +358,15 @@ def test_cli_knee_band_reaches_the_best_setting_and_the_held_out_tables(
     assert 'Held out: 1 of 2 trials out of that band' in loso
 
 
-def lopsided_run(req: RunRequest, progress: bool = False) -> Any:
-    """``fake_run`` whose effort 0.5 has the lower leg mean (2.125 against 3) from one bad
-    segment (5.5°), and effort 1.0 the same 3° on every segment."""
-    outcome = fake_run(req)
-    effort = req.overrides['mpc']['mpc.weights.effort']
-    metrics = outcome.metrics
+def _one_bad_segment(metrics: dict[str, Any], trial: str, effort: float) -> None:
+    """Effort 0.5 has the lower leg mean (2.125 against 3) from one bad segment (5.5°),
+    effort 1.0 the same 3° on every segment."""
     metrics['rms_deg'] = dict.fromkeys(SEGMENTS, 3.0 if effort == 1.0 else 1.0)
     if effort == 0.5:
         metrics['rms_deg']['left_thigh'] = 5.5
-    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(metrics), encoding='utf-8')
-    return outcome
+
+
+lopsided_run = functools.partial(edited_run, edit=_one_bad_segment)
 
 
 def test_the_worst_leg_segment_as_the_metric_prefers_the_balanced_setting(
@@ -470,18 +478,15 @@ _PACED_RMS = {('fast', 0.5): 3.0, ('fast', 2.0): 4.0, ('normal', 0.5): 3.0,
               ('normal', 2.0): 4.0, ('slow', 0.5): 6.0, ('slow', 2.0): 4.0}
 
 
-def paced_run(req: RunRequest, progress: bool = False) -> SimpleNamespace:
-    """``fake_run`` with a step time per trial and an RMS set by pace and effort."""
-    outcome = fake_run(req)
-    trial = Path(req.out_dir).name.split('__')[0]
-    effort = req.overrides['mpc']['mpc.weights.effort']
+def _paced(metrics: dict[str, Any], trial: str, effort: float) -> None:
+    """A step time per trial and an RMS set by pace and effort."""
     pace = {'fa': 'fast', 'no': 'normal', 'sl': 'slow'}[trial[:2]]
-    metrics = outcome.metrics
     metrics['rms_deg'] = dict.fromkeys(SEGMENTS, _PACED_RMS[(pace, effort)])
     for step in metrics['steps']:
         step['duration'] = _PACED_STEP_S[trial]
-    (Path(req.out_dir) / 'metrics.json').write_text(json.dumps(metrics), encoding='utf-8')
-    return outcome
+
+
+paced_run = functools.partial(edited_run, edit=_paced)
 
 
 def test_cli_leave_one_pace_out_scores_each_pace_with_the_setting_of_the_others(
