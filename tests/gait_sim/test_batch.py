@@ -339,17 +339,25 @@ def test_a_knee_band_picks_the_best_setting_among_those_with_the_fewest_runs_out
             run_batch(trials, grid, tmp_path / 'b', run_fn=kneed_run, knee_band_deg=bad)
 
 
-def test_cli_knee_band_reaches_the_best_setting_and_the_held_out_tables(
-    fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-    capsys: pytest.CaptureFixture[str],
-) -> None:
-    use_run_fn(monkeypatch, kneed_run)
+def cli_batch_of_two_trials(monkeypatch: pytest.MonkeyPatch, tmp_path: Path, run_fn: Any,
+                            *flags: str) -> Path:
+    """``gait-sim batch default t2.bvh --loso FLAGS`` over effort {0.5, 1.0}, one step, with
+    ``run_fn`` in place of the pipeline; asserts exit 0 and returns the batch's folder."""
+    use_run_fn(monkeypatch, run_fn)
     (tmp_path / 't2.bvh').write_text('')
     grid = write_grid(tmp_path, 'mpc.mpc.weights.effort: [0.5, 1.0]\n')
     out = tmp_path / 'b'
     argv = ['batch', 'default', str(tmp_path / 't2.bvh'), '--grid', str(grid), '--out',
-            str(out), '--steps', '1', '--no-progress', '--loso', '--knee-band', '10']
+            str(out), '--steps', '1', '--no-progress', '--loso', *flags]
     assert cli_main.main(argv) == 0
+    return out
+
+
+def test_cli_knee_band_reaches_the_best_setting_and_the_held_out_tables(
+    fake_graph: None, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    out = cli_batch_of_two_trials(monkeypatch, tmp_path, kneed_run, '--knee-band', '10')
     text = capsys.readouterr().out
     assert 'best setting by rms_mean: S2 = 3.500 (0 runs out of the 10° knee band)' in text
     loso = (out / 'loso.md').read_text()
@@ -383,13 +391,8 @@ def test_the_worst_leg_segment_as_the_metric_prefers_the_balanced_setting(
     assert by_max.executed == 0 and by_max.best is not None and by_max.best.label == 'S2'
     assert [s.mean['rms_leg_max'] for s in by_max.summaries] == [5.5, 3.0]
     # the CLI: the held-out table carries the metric's own column
-    use_run_fn(monkeypatch, lopsided_run)
-    (tmp_path / 't2.bvh').write_text('')
-    path = write_grid(tmp_path, 'mpc.mpc.weights.effort: [0.5, 1.0]\n')
-    out = tmp_path / 'b'
-    argv = ['batch', 'default', str(tmp_path / 't2.bvh'), '--grid', str(path), '--out',
-            str(out), '--steps', '1', '--no-progress', '--loso', '--metric', 'rms_leg_max']
-    assert cli_main.main(argv) == 0
+    out = cli_batch_of_two_trials(monkeypatch, tmp_path, lopsided_run, '--metric',
+                                  'rms_leg_max')
     assert 'best setting by rms_leg_max: S2 = 3.000' in capsys.readouterr().out
     loso = (out / 'loso.md').read_text()
     assert '| rms_mean | rms_leg_max | swing_knee_err_deg |' in loso
